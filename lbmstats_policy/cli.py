@@ -164,53 +164,78 @@ def _train(data, out, tasks, init, steps, batch_size, lr, warmup, seed, threads,
 
 @app.command("eval")
 def evaluate(
-    ckpt: Annotated[Path, typer.Argument(help="checkpoint (.safetensors)")],
+    ckpts: Annotated[list[Path], typer.Argument(help="checkpoint(s) (.safetensors); several give one paired campaign")],
     tasks: Annotated[list[str], typer.Option("--tasks", help="tasks (comma list)")],
     out: Annotated[Path, typer.Option("-o", "--out", help="rollout table to write (.parquet)")],
     conditions: Annotated[Optional[list[str]], typer.Option("--conditions")] = None,
     trials: Annotated[int, typer.Option(min=1)] = 200,
     seed: int = 0,
-    label: Annotated[Optional[str], typer.Option(help="policy label in the table (default: file stem)")] = None,
+    label: Annotated[Optional[list[str]], typer.Option(
+        help="policy label(s) in the table, one per checkpoint (comma list; default: file stems)")] = None,
     executor: Annotated[str, typer.Option(help="serial, process or ray")] = "process",
     workers: Annotated[Optional[int], typer.Option(min=1)] = None,
     inference_steps: Annotated[Optional[int], typer.Option(min=1)] = None,
     source: Annotated[Optional[str], typer.Option(help="normaliser source to use (default: by instruction)")] = None,
 ) -> None:
-    """Run a sim campaign of the checkpoint through lbmstats_sim and write a rollout table."""
+    """Run a sim campaign of the checkpoint(s) through lbmstats_sim and write one rollout table.
+
+    Every policy runs the same trial seeds (same initial conditions), so the table is paired and
+    `lbmstats compare` can use Lai's paired test on it."""
     try:
-        _eval(ckpt, _split(tasks), out, _split(conditions) or ["nominal"], trials, seed, label, executor, workers,
-              inference_steps, source)
+        _eval(ckpts, _split(tasks), out, _split(conditions) or ["nominal"], trials, seed, _split(label), executor,
+              workers, inference_steps, source)
     except (UserError, ValueError) as exc:
         _fail(str(exc))
 
 
-def _eval(ckpt, tasks, out, conditions, trials, seed, label, executor, workers, inference_steps, source) -> None:  # noqa: ANN001
+def _labels(ckpts: list[Path], labels: list[str]) -> list[str]:
+    """One distinct label per checkpoint: the given ones, else the file stems."""
+    if labels and len(labels) != len(ckpts):
+        raise UserError(f"--label gives {len(labels)} label(s) for {len(ckpts)} checkpoint(s)")
+    names = labels or [c.stem for c in ckpts]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise UserError(f"two checkpoints share the label {dup[0]!r}; give distinct --label values")
+    return names
+
+
+def _eval(ckpts, tasks, out, conditions, trials, seed, labels, executor, workers, inference_steps, source) -> None:  # noqa: ANN001
     from .checkpoint import load_checkpoint
     from .executor import PolicyFactory
 
-    ck = load_checkpoint(ckpt)  # validates before any sim work
-    if source is not None and source not in ck.normalizers:
-        raise UserError(f"--source {source!r} is not in {ckpt} (has {sorted(ck.normalizers)})")
+    if not ckpts:
+        raise UserError("give at least one checkpoint")
     if not tasks:
         raise UserError("--tasks is empty")
+    names = _labels(ckpts, labels)
+    loaded = [load_checkpoint(c) for c in ckpts]  # validates every file before any sim work
+    for path, ck in zip(ckpts, loaded):
+        if source is not None and source not in ck.normalizers:
+            raise UserError(f"--source {source!r} is not in {path} (has {sorted(ck.normalizers)})")
+    sizes = {tuple(ck.config.image_size) for ck in loaded if ck.config.cameras}
+    if len(sizes) > 1:
+        raise UserError(f"the checkpoints expect different image sizes {sorted(sizes)}; evaluate them separately")
+    cameras = tuple(dict.fromkeys(cam for ck in loaded for cam in ck.config.cameras))
     try:
         from lbmstats_sim.campaign import run_campaign
     except ImportError as exc:
         raise UserError(f"evaluation needs lbmstats_sim.campaign ({exc})") from None
     from lbmstats.schema import write_rollouts
 
-    fac = PolicyFactory(str(ckpt), source=source, num_inference_steps=inference_steps)
-    fac.with_instructions(_task_instructions(tasks))
-    cfg = ck.config
-    df = run_campaign(tasks, {label or ckpt.stem: fac}, conditions, trials, seed, executor=executor, workers=workers,
-                      out=None, image_size=cfg.image_size if cfg.cameras else None, cameras=tuple(cfg.cameras))
+    instructions = _task_instructions(tasks)
+    policies = {}
+    for name, path in zip(names, ckpts):
+        fac = PolicyFactory(str(path), source=source, num_inference_steps=inference_steps)
+        policies[name] = fac.with_instructions(instructions)
+    df = run_campaign(tasks, policies, conditions, trials, seed, executor=executor, workers=workers,
+                      out=None, image_size=next(iter(sizes)) if sizes else None, cameras=cameras)
     write_rollouts(df, out)
     ok = df[df["status"] == "ok"] if "status" in df else df
-    summary = ok.groupby(["task", "condition"])["success"].agg(["mean", "size"]) if len(ok) else None
+    summary = ok.groupby(["policy", "task", "condition"])["success"].agg(["mean", "size"]) if len(ok) else None
     typer.echo(f"wrote {out} ({len(df)} rollouts)")
     if summary is not None:
-        for (task, cond), row in summary.iterrows():
-            typer.echo(f"  {task} [{cond}]: success {row['mean']:.3f} over {int(row['size'])} trials")
+        for (pol, task, cond), row in summary.iterrows():
+            typer.echo(f"  {pol} {task} [{cond}]: success {row['mean']:.3f} over {int(row['size'])} trials")
 
 
 def _task_instructions(tasks: list[str]) -> list[str]:

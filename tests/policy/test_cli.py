@@ -71,3 +71,46 @@ def test_train_writes_checkpoint_and_loss_plot_then_finetunes(tmp_path, demos) -
     assert sorted(ck2.normalizers) == ["reach_0", "reach_1"]
     info = runner.invoke(app, ["info", str(ft)])
     assert info.exit_code == 0 and "reach_1" in info.output
+
+
+def test_eval_label_errors_are_one_line(tmp_path) -> None:
+    a, b = tmp_path / "a" / "m.safetensors", tmp_path / "b" / "m.safetensors"
+    out = str(tmp_path / "r.parquet")
+    err = _one_line_error(runner.invoke(app, ["eval", str(a), str(b), "--tasks", "mug_on_coaster", "-o", out]))
+    assert "'m'" in err and "--label" in err
+    err = _one_line_error(runner.invoke(app, ["eval", str(a), str(b), "--tasks", "mug_on_coaster", "-o", out,
+                                              "--label", "x"]))
+    assert "1 label(s) for 2 checkpoint(s)" in err
+    assert not Path(out).exists()
+
+
+@pytest.mark.slow
+def test_eval_of_several_checkpoints_is_one_paired_table(tmp_path) -> None:
+    """Two checkpoints in one eval: same trial seeds per trial for both, and `lbmstats compare` reads it."""
+    from lbmstats.cli import main as lbmstats_main
+    from lbmstats.schema import read_rollouts
+    from lbmstats_policy.checkpoint import save_checkpoint
+    from lbmstats_policy.config import PolicyConfig
+    from lbmstats_policy.train import TrainConfig, train
+
+    sim_demos = pytest.importorskip("lbmstats_sim.demos")
+    from lbmstats_sim.policy import ExpertFactory
+
+    eps = sim_demos.record_demos("mug_on_coaster", 2, 100000, ExpertFactory())
+    cfg = PolicyConfig(objects_dim=eps[0].obs["objects"].shape[1], d_model=32, n_layers=1, n_heads=2)
+    paths = []
+    for seed in (0, 1):
+        res = train(eps, cfg, TrainConfig(steps=2, batch_size=8, threads=1, seed=seed))
+        paths.append(str(save_checkpoint(res.checkpoint, tmp_path / f"p{seed}.safetensors")))
+    out = tmp_path / "both.parquet"
+    r = runner.invoke(app, ["eval", *paths, "--tasks", "mug_on_coaster", "--trials", "3", "--executor", "serial",
+                            "--label", "first,second", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    df = read_rollouts(out)
+    assert sorted(df["policy"].unique()) == ["first", "second"] and len(df) == 6
+    seeds = df.pivot_table(index="trial", columns="policy", values="seed", aggfunc="first")
+    assert (seeds["first"] == seeds["second"]).all()
+    with pytest.raises(SystemExit) as exit_info:
+        lbmstats_main(["compare", str(out), "--format", "json", "-o", str(tmp_path / "c.json")])
+    assert exit_info.value.code == 0
+    assert '"first"' in (tmp_path / "c.json").read_text()
