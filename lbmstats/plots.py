@@ -23,10 +23,8 @@ small.  `save_chart` writes offline HTML (Vega, Vega-Lite and vega-embed inlined
 from __future__ import annotations
 
 import base64
-import os
 import re
-import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
@@ -35,6 +33,7 @@ import altair as alt
 import numpy as np
 import pandas as pd
 
+from lbmstats.atomic import atomic_write_bytes
 from lbmstats.results import Comparison, GroupResult, PolicySummary
 
 GRID_POINTS = 150
@@ -420,23 +419,6 @@ def _render(spec: dict[str, Any], suffix: str) -> bytes:
     return vlc.vegalite_to_png(spec, vl_version=version, scale=2.0)
 
 
-def _atomic_write(path: Path, render: Callable[[], bytes]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)  # mkstemp makes 0600; give the file ordinary permissions
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(render())
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def mimebundle(chart: Any, png_scale: float = 1.5) -> dict[str, Any]:
     """A Jupyter display bundle of a chart: the Vega-Lite spec (interactive where the front end
     renders Vega-Lite, e.g. JupyterLab) plus a PNG fallback for static viewers (nbconvert,
@@ -466,5 +448,5 @@ def save_chart(chart: Any, path: str | Path) -> Path:
         raise ValueError(f"cannot save a chart as {p.name!r}: supported suffixes are "
                          f"{', '.join(SAVE_SUFFIXES)}")
     spec = _spec(chart)
-    _atomic_write(p, lambda: _render(spec, suffix))
+    atomic_write_bytes(p, _render(spec, suffix))
     return p

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -19,6 +18,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from lbmstats.atomic import atomic_write  # noqa: F401  (re-exported: lbmstats.schema.atomic_write)
 from lbmstats.errors import RolloutTableError
 
 STATUSES = ("ok", "infra_failure", "invalid")
@@ -197,29 +197,6 @@ def to_arrow(df: pd.DataFrame) -> pa.Table:
 def arrow_schema(extra: Iterable[pa.Field] = ()) -> pa.Schema:
     """The Arrow schema of all known columns."""
     return pa.schema([pa.field(c.name, c.type, nullable=not c.required) for c in COLUMNS] + list(extra))
-
-
-def atomic_write(path: str | os.PathLike, write, mode: str = "wb") -> Path:
-    """Write via `write(fileobj)` to a temp file in the same folder, fsync, then rename over `path`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, mode) as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
 
 
 _OUTCOME_COLUMNS = {"success", "task_completion", "milestones", "duration_s", "time_to_success_s",

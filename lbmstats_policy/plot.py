@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 import pandas as pd
+
+from lbmstats.atomic import atomic_write_bytes
 
 
 def loss_curve_png(losses: Sequence[float], path: str | os.PathLike[str], title: str = "training loss") -> Path:
@@ -26,10 +27,4 @@ def loss_curve_png(losses: Sequence[float], path: str | os.PathLike[str], title:
         + base.mark_line(color="#1f3b73").encode(y="smoothed:Q")
     ).properties(title=title, width=480, height=260)
     png = vlc.vegalite_to_png(chart.to_json(), scale=2)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "wb") as fh:
-        fh.write(png)
-    os.replace(tmp, path)
-    return path
+    return atomic_write_bytes(path, png)

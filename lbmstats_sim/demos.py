@@ -9,13 +9,14 @@ Images, if recorded, go to a sidecar `<path>.images.npz` with arrays `<episode>/
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from lbmstats.atomic import atomic_write
 
 from .env import LbmSimEnv
 from .policy import PolicyFactory
@@ -36,18 +37,6 @@ class Episode:
 
 def _sidecar(path: Path) -> Path:
     return path.with_name(path.name + ".images.npz")
-
-
-def _atomic(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def write_episodes(path: str | os.PathLike, episodes: list[Episode]) -> None:
@@ -88,13 +77,10 @@ def write_episodes(path: str | os.PathLike, episodes: list[Episode]) -> None:
         "obs/proprio": pa.array([a.tolist() for a in cols["obs/proprio"]], f32),
         "obs/objects": pa.array([a.tolist() for a in cols["obs/objects"]], f32),
     })
-    _atomic(path, lambda tmp: pq.write_table(table, tmp))
+    atomic_write(path, lambda f: pq.write_table(table, f))
     side = _sidecar(path)
     if images:
-        def _w(tmp: str) -> None:
-            with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, **images)
-        _atomic(side, _w)
+        atomic_write(side, lambda f: np.savez_compressed(f, **images))
     elif side.exists():
         side.unlink()
 

@@ -3,11 +3,12 @@ from __future__ import annotations
 
 import os
 import struct
-import tempfile
 import zlib
 from pathlib import Path
 
 import numpy as np
+
+from lbmstats.atomic import atomic_write_bytes
 
 from .env import LbmSimEnv
 
@@ -29,13 +30,7 @@ def encode_png(rgb: np.ndarray) -> bytes:
 
 def write_png(path: str | os.PathLike, rgb: np.ndarray) -> Path:
     """Write an RGB image as PNG atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "wb") as fh:
-        fh.write(encode_png(rgb))
-    os.replace(tmp, path)
-    return path
+    return atomic_write_bytes(path, encode_png(rgb))
 
 
 def initial_condition_image(task: str, seed: int, condition: str = "nominal",

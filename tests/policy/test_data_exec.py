@@ -14,7 +14,7 @@ from lbmstats_policy.data import BalancedSampler, build_source, episode_state, f
 from lbmstats_policy.normalizer import Normalizer
 from lbmstats_policy.executor import DiffusionPolicy, PolicyFactory
 from lbmstats_policy.rotations import axis_angle_to_matrix, matrix_to_rot6d, rot6d_to_matrix
-from lbmstats_policy.synthetic import INSTRUCTIONS, IDENTITY6, proprio_of, reach_dataset, reach_episode
+from lbmstats_policy.synthetic import INSTRUCTIONS, proprio_of, reach_dataset, reach_episode
 from lbmstats_policy.text import TextEncoder
 from lbmstats_policy.train import TrainConfig, train
 
