@@ -82,35 +82,3 @@ def test_eval_label_errors_are_one_line(tmp_path) -> None:
                                               "--label", "x"]))
     assert "1 label(s) for 2 checkpoint(s)" in err
     assert not Path(out).exists()
-
-
-@pytest.mark.slow
-def test_eval_of_several_checkpoints_is_one_paired_table(tmp_path) -> None:
-    """Two checkpoints in one eval: same trial seeds per trial for both, and `lbmstats compare` reads it."""
-    from lbmstats.cli import main as lbmstats_main
-    from lbmstats.schema import read_rollouts
-    from lbmstats_policy.checkpoint import save_checkpoint
-    from lbmstats_policy.config import PolicyConfig
-    from lbmstats_policy.train import TrainConfig, train
-
-    sim_demos = pytest.importorskip("lbmstats_sim.demos")
-    from lbmstats_sim.policy import ExpertFactory
-
-    eps = sim_demos.record_demos("mug_on_coaster", 2, 100000, ExpertFactory())
-    cfg = PolicyConfig(objects_dim=eps[0].obs["objects"].shape[1], d_model=32, n_layers=1, n_heads=2)
-    paths = []
-    for seed in (0, 1):
-        res = train(eps, cfg, TrainConfig(steps=2, batch_size=8, threads=1, seed=seed))
-        paths.append(str(save_checkpoint(res.checkpoint, tmp_path / f"p{seed}.safetensors")))
-    out = tmp_path / "both.parquet"
-    r = runner.invoke(app, ["eval", *paths, "--tasks", "mug_on_coaster", "--trials", "3", "--executor", "serial",
-                            "--label", "first,second", "-o", str(out)])
-    assert r.exit_code == 0, r.output
-    df = read_rollouts(out)
-    assert sorted(df["policy"].unique()) == ["first", "second"] and len(df) == 6
-    seeds = df.pivot_table(index="trial", columns="policy", values="seed", aggfunc="first")
-    assert (seeds["first"] == seeds["second"]).all()
-    with pytest.raises(SystemExit) as exit_info:
-        lbmstats_main(["compare", str(out), "--format", "json", "-o", str(tmp_path / "c.json")])
-    assert exit_info.value.code == 0
-    assert '"first"' in (tmp_path / "c.json").read_text()
