@@ -156,9 +156,16 @@ def _train(data, out, tasks, init, steps, batch_size, lr, warmup, seed, threads,
         res = run_train(episodes, cfg, tcfg, tasks=tasks or None, init=init_ck, progress=tick,
                         snapshot_every=save_every, snapshot=snap)
     save_checkpoint(res.checkpoint, out)
-    png = loss_curve_png(res.losses, plot or out.with_suffix(".loss.png"), title=f"{out.name}: DDPM loss")
     typer.echo(f"wrote {out} ({steps} steps, {res.seconds:.0f} s, {res.samples_per_s:.0f} samples/s, "
-               f"final loss {res.checkpoint.info['final_loss']:.4f}); loss curve {png}")
+               f"final loss {res.checkpoint.info['final_loss']:.4f})")
+    # the checkpoint is safe on disk: a failing plot must not turn a finished run into a crash
+    try:
+        png = loss_curve_png(res.losses, plot or out.with_suffix(".loss.png"), title=f"{out.name}: DDPM loss")
+    except Exception as exc:  # noqa: BLE001 - reported, and the run still succeeded
+        typer.echo(f"warning: loss curve not written ({type(exc).__name__}: {' '.join(str(exc).split())[:200]})",
+                   err=True)
+    else:
+        typer.echo(f"loss curve {png}")
 
 
 @app.command("eval")

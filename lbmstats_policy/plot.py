@@ -12,6 +12,9 @@ import pandas as pd
 from lbmstats.atomic import atomic_write_bytes
 
 
+MAX_POINTS = 2000  # points per line in the PNG
+
+
 def loss_curve_png(losses: Sequence[float], path: str | os.PathLike[str], title: str = "training loss") -> Path:
     """Per-step training loss (min-SNR-weighted ε-MSE; light) and its moving average (dark), log scale."""
     import altair as alt
@@ -21,6 +24,9 @@ def loss_curve_png(losses: Sequence[float], path: str | os.PathLike[str], title:
     win = max(1, min(50, len(loss) // 10 or 1))
     smooth = pd.Series(loss).rolling(win, min_periods=1).mean().to_numpy()
     df = pd.DataFrame({"step": np.arange(len(loss)), "loss": loss, "smoothed": smooth})
+    if len(df) > MAX_POINTS:  # long runs: mean loss per bin of consecutive steps (altair embeds every row)
+        df = df.groupby(df["step"] // -(-len(df) // MAX_POINTS)).agg(
+            step=("step", "last"), loss=("loss", "mean"), smoothed=("smoothed", "last"))
     base = alt.Chart(df).encode(x=alt.X("step:Q", title="optimizer step"))
     chart = (
         base.mark_line(opacity=0.25).encode(y=alt.Y("loss:Q", scale=alt.Scale(type="log"), title="weighted ε-MSE"))

@@ -303,3 +303,12 @@ def test_checkpoint_rejects_foreign_and_newer_files(tmp_path) -> None:
         load_checkpoint(junk)
     with pytest.raises(ValueError, match="not found"):
         load_checkpoint(tmp_path / "nope.safetensors")
+
+
+def test_loss_curve_of_a_long_run_is_binned_into_a_png(tmp_path) -> None:
+    """More steps than altair embeds by default (5000 rows): the curve is binned, not an error."""
+    from lbmstats_policy.plot import loss_curve_png
+
+    losses = np.exp(-np.linspace(0, 5, 12000)) + 0.01
+    png = loss_curve_png(losses, tmp_path / "long.loss.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
