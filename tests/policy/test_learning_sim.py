@@ -117,26 +117,36 @@ def test_language_steers_a_two_task_policy(tmp_path) -> None:
     """mug_on_coaster vs mug_on_plate: trial i of both tasks has the same initial condition (the sim
     seeds it by trial and scenario) and the policy's sampler gets the same seed, so only the
     instruction differs.  An instruction-blind policy then produces the same rollout for both and can
-    succeed on at most one of the two tasks per initial condition; succeeding on both for some
-    initial conditions is only possible if the instruction steers the policy.
+    succeed on at most one of the two tasks per initial condition, so its two success rates sum to at
+    most 1 (chance: 1/2 each for a policy that picks a target by coin flip and executes perfectly).
 
-    Full size (as reported: 100 demos per task, 4000 steps at lr 1e-3 then 2500 at 5e-4, 50 trials;
-    measured 13/50 initial conditions solved under both instructions).  A CI-sized version (30 demos
-    per task, 3000 steps, 20 trials) solved none, so there is no CI-sized variant.
+    Full size, as reported in docs/policy.md: 100 demos per task, 10000 steps, 100 trials per task
+    (measured 91/100 and 99/100, 90 initial conditions solved under both instructions; ~20 min of
+    training on an idle 2-core machine).  Checked: each task above 1/2 with one-sided binomial
+    p < 1e-3, and at least half of the initial conditions solved under both instructions.  With the
+    normaliser fixed to one source for both instructions (`source=`), only the language embedding
+    differs, and both tasks must still be above 1/2 at p < 0.01 (measured 91/86 and 64/99 of 100).
     """
+    from scipy.stats import binomtest
+
     from lbmstats_sim.campaign import run_campaign
 
     tasks = ("mug_on_coaster", "mug_on_plate")
+    trials = 100
     eps = _record(tasks, 100)
     cfg = PolicyConfig(objects_dim=eps[0].obs["objects"].shape[1])
-    res = train(eps, cfg, TrainConfig(steps=4000, batch_size=64, lr=1e-3, warmup_steps=100, threads=1, seed=0))
-    res = train(eps, cfg, TrainConfig(steps=2500, batch_size=64, lr=5e-4, warmup_steps=50, threads=1, seed=0),
-                init=res.checkpoint)
+    res = train(eps, cfg, TrainConfig(steps=10000, batch_size=64, lr=1e-3, warmup_steps=100, threads=2, seed=0))
     ck = save_checkpoint(res.checkpoint, tmp_path / "lang.safetensors")
-    df = run_campaign(list(tasks), {"dit": PolicyFactory(str(ck))}, ["nominal"], 50, 0,
-                      executor="serial", progress=False)
-    wide = df.pivot_table(index="trial", columns="task", values="success", aggfunc="first")
-    seeds = df.pivot_table(index="trial", columns="task", values="seed", aggfunc="first")
-    assert (seeds.nunique(axis=1) == 1).all()  # same initial condition for both instructions
-    both = int(wide.all(axis=1).sum())
-    assert both >= 3, (both, df.groupby("task")["success"].mean().to_dict())
+    policies = {"dit": PolicyFactory(str(ck))}
+    policies.update({f"dit_src_{t}": PolicyFactory(str(ck), source=t) for t in tasks})
+    df = run_campaign(list(tasks), policies, ["nominal"], trials, 0, executor="process", progress=False)
+    seeds = df.pivot_table(index="trial", columns=["policy", "task"], values="seed", aggfunc="first")
+    assert (seeds.nunique(axis=1) == 1).all()  # same initial condition for every policy and instruction
+    for name in policies:
+        wide = df[df["policy"] == name].pivot_table(index="trial", columns="task", values="success", aggfunc="first")
+        for task in tasks:
+            k = int(wide[task].sum())
+            level = 1e-3 if name == "dit" else 1e-2  # the ablation's weakest cell measured 64/100 (p = 0.003)
+            assert binomtest(k, trials, 0.5, alternative="greater").pvalue < level, (name, task, k)
+        if name == "dit":
+            assert int(wide.all(axis=1).sum()) >= trials // 2, wide.sum().to_dict()
