@@ -228,11 +228,14 @@ def _eval(ckpts, tasks, out, conditions, trials, seed, labels, executor, workers
         raise UserError(f"evaluation needs lbmstats_sim.campaign ({exc})") from None
     from lbmstats.schema import write_rollouts
 
+    from .text import TextEncoder
+
     instructions = _task_instructions(tasks)
+    text = TextEncoder()  # shared: MiniLM loads at most once, only for instructions no checkpoint has cached
     policies = {}
     for name, path in zip(names, ckpts):
         fac = PolicyFactory(str(path), source=source, num_inference_steps=inference_steps)
-        policies[name] = fac.with_instructions(instructions)
+        policies[name] = fac.with_instructions(instructions, text=text)
     df = run_campaign(tasks, policies, conditions, trials, seed, executor=executor, workers=workers,
                       out=None, image_size=next(iter(sizes)) if sizes else None, cameras=cameras)
     write_rollouts(df, out)

@@ -162,11 +162,15 @@ class PolicyFactory:
     def __post_init__(self) -> None:
         self.path = os.fspath(Path(self.path).resolve())
 
-    def with_instructions(self, instructions: Sequence[str]) -> "PolicyFactory":
-        """Precompute embeddings of `instructions` here (once) and carry them to the workers."""
+    def with_instructions(self, instructions: Sequence[str], text: TextEncoder | None = None) -> "PolicyFactory":
+        """Precompute embeddings of `instructions` here (once) and carry them to the workers.
+
+        `text`: an encoder to share between factories, so MiniLM loads at most once per process."""
         ck = self._ckpt()
         if ck.config.use_language:
-            enc = TextEncoder({**ck.lang_cache, **self.lang})
+            enc = text if text is not None else TextEncoder()
+            for s, v in {**ck.lang_cache, **self.lang}.items():
+                enc.cache.setdefault(s, v)
             enc.embed(instructions)
             self.lang = {s: enc.cache[s] for s in set(instructions) | set(self.lang)}
         return self

@@ -217,3 +217,27 @@ def test_source_of_unknown_instruction_is_the_nearest_known_one() -> None:
     assert DiffusionPolicy(ck, text=text, source="reach_1").source == "reach_1"
     with pytest.raises(ValueError, match="not in the checkpoint"):
         DiffusionPolicy(ck, text=text, source="nope")
+
+
+def test_factories_sharing_an_encoder_embed_each_instruction_once(tmp_path) -> None:
+    """`eval` of several checkpoints: MiniLM runs once per new instruction, not once per checkpoint."""
+    calls: list[list[str]] = []
+
+    class FakeModel:
+        def encode(self, texts, **kw):  # noqa: ANN001, ANN003
+            calls.append(list(texts))
+            return np.ones((len(texts), 384), np.float32)
+
+    class CountingText(TextEncoder):
+        def _load(self):  # noqa: ANN202
+            return FakeModel()
+
+    paths = []
+    for seed in (0, 1):
+        _, res = _trained(steps=1, seed=seed)
+        paths.append(str(save_checkpoint(res.checkpoint, tmp_path / f"p{seed}.safetensors")))
+    shared = CountingText()
+    new = ["a paraphrase no checkpoint has seen", INSTRUCTIONS["reach_0"]]
+    facs = [PolicyFactory(p).with_instructions(new, text=shared) for p in paths]
+    assert calls == [["a paraphrase no checkpoint has seen"]]  # the known instruction came from the cache
+    assert all(set(new) <= set(f.lang) for f in facs)
