@@ -312,3 +312,31 @@ def test_loss_curve_of_a_long_run_is_binned_into_a_png(tmp_path) -> None:
     losses = np.exp(-np.linspace(0, 5, 12000)) + 0.01
     png = loss_curve_png(losses, tmp_path / "long.loss.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_clip_image_encoder_from_a_local_directory(tmp_path) -> None:
+    """image_encoder="clip": a (tiny, random) CLIP vision tower saved locally loads offline, the DiT
+    still outputs zero at init, gradients reach the tower (trained end to end), and a checkpoint
+    round trip restores its weights.  Real ViT-B/16 weights are the same code path, only larger."""
+    transformers = pytest.importorskip("transformers")
+    vc = transformers.CLIPVisionConfig(hidden_size=32, intermediate_size=64, num_hidden_layers=2,
+                                       num_attention_heads=2, image_size=32, patch_size=16)
+    transformers.CLIPVisionModel(vc).save_pretrained(tmp_path / "clip")
+    cfg = _tiny_cfg(cameras=("scene_left",), image_size=(24, 24), image_encoder="clip",
+                    clip_path=str(tmp_path / "clip"))
+    torch.manual_seed(0)
+    net = DiTNoisePredictor(cfg)
+    x, t, obs = torch.randn(3, cfg.horizon, cfg.action_dim), torch.tensor([1, 20, 90]), _obs(cfg, 3)
+    assert torch.count_nonzero(net.dit(x, t, obs)) == 0
+    for p in net.parameters():  # leave the zero init so that gradients flow back to the images
+        torch.nn.init.normal_(p, std=0.05)
+    net.dit(x, t, obs).pow(2).mean().backward()
+    grads = [p.grad for p in net.obs_encoder.image.clip.parameters() if p.grad is not None]
+    assert grads and max(float(g.abs().max()) for g in grads) > 0
+    ck = Checkpoint(config=cfg, model_state=net.state_dict(), normalizers={}, instr_source={}, lang_cache={},
+                    info={})
+    back = load_checkpoint(save_checkpoint(ck, tmp_path / "clip_policy.safetensors"))
+    net2 = DiTNoisePredictor(back.config)
+    net2.load_state_dict(back.model_state, strict=True)
+    with torch.no_grad():
+        torch.testing.assert_close(net2.dit(x, t, obs), net.dit(x, t, obs))
