@@ -16,8 +16,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
+
+from lbmstats.atomic import atomic_write
 from typing import Any
 
 ENV_VAR = "LBMSTATS_CACHE_DIR"
@@ -59,20 +60,7 @@ def store(namespace: str, key: dict[str, Any], value: dict[str, Any]) -> Path | 
     """Atomically write ``value`` for ``key``; returns the path, or None if the cache is unwritable."""
     path = cache_path(namespace, key)
     text = json.dumps({"key": key, "value": value}, sort_keys=True)
-    tmp_name = None
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=path.parent)
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp_name, path)
-        return path
+        return atomic_write(path, lambda f: f.write(text.encode("utf-8")))
     except OSError:
-        if tmp_name is not None:
-            try:
-                os.unlink(tmp_name)
-            except OSError:
-                pass
         return None

@@ -71,7 +71,8 @@ def compare(
     """Compare all policies of each (domain, condition, task) group, with letters."""
     from lbmstats.compare import compare as run_compare
     from lbmstats import report
-    from lbmstats.schema import atomic_write, read_rollouts
+    from lbmstats.atomic import atomic_write
+    from lbmstats.schema import read_rollouts
 
     if example == (rollouts is not None):
         raise UserError("give a rollout table, or --example for the one that ships with lbmstats")

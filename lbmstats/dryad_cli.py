@@ -36,7 +36,8 @@ def dryad(
 ) -> None:
     """Convert a Dryad CSV to a rollout table (one row per rollout, trial = index in the array)."""
     from lbmstats.dryad import published_letters, read_dryad
-    from lbmstats.schema import atomic_write, write_rollouts
+    from lbmstats.atomic import atomic_write
+    from lbmstats.schema import write_rollouts
 
     try:
         df = read_dryad(file)

@@ -168,11 +168,13 @@ class PolicyFactory:
         `text`: an encoder to share between factories, so MiniLM loads at most once per process."""
         ck = self._ckpt()
         if ck.config.use_language:
-            enc = text if text is not None else TextEncoder()
-            for s, v in {**ck.lang_cache, **self.lang}.items():
-                enc.cache.setdefault(s, v)
-            enc.embed(instructions)
-            self.lang = {s: enc.cache[s] for s in set(instructions) | set(self.lang)}
+            # the checkpoint's own embeddings always win for its instructions; only new ones are embedded
+            known = {s: ck.lang_cache[s] for s in instructions if s in ck.lang_cache}
+            missing = sorted({s for s in instructions if s not in ck.lang_cache and s not in self.lang})
+            if missing:
+                enc = text if text is not None else TextEncoder()
+                self.lang.update(zip(missing, enc.embed(missing)))
+            self.lang.update(known)
         return self
 
     def _ckpt(self) -> Checkpoint:

@@ -121,7 +121,7 @@ def _write_predicates(df: pd.DataFrame, path: Path) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from lbmstats.schema import atomic_write
+    from lbmstats.atomic import atomic_write
 
     schema = pa.schema([("policy", pa.string()), ("task", pa.string()), ("condition", pa.string()),
                         ("trial", pa.int64()), ("step", pa.int64()), ("milestones_now", pa.list_(pa.bool_()))])

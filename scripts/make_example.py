@@ -10,7 +10,8 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from lbmstats.schema import atomic_write, to_arrow, validate_rollouts
+from lbmstats.atomic import atomic_write
+from lbmstats.schema import to_arrow, validate_rollouts
 
 SEED = 2025
 TRIALS = 100

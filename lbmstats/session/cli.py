@@ -333,7 +333,7 @@ def qa_cmd(
     corrections: Optional[Path] = typer.Option(None, "--corrections", help="Write the rollouts to correct as CSV."),
 ) -> None:
     """Rubric QA: discrepancy rates and Cohen's kappa between two raters, and what to correct."""
-    from lbmstats.schema import atomic_write
+    from lbmstats.atomic import atomic_write
     from lbmstats.session.qa import compare_raters, read_for_qa, render_qa
 
     keys = [c.strip() for c in key.split(",") if c.strip()] if key else None

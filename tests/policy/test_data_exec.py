@@ -236,8 +236,10 @@ def test_factories_sharing_an_encoder_embed_each_instruction_once(tmp_path) -> N
     for seed in (0, 1):
         _, res = _trained(steps=1, seed=seed)
         paths.append(str(save_checkpoint(res.checkpoint, tmp_path / f"p{seed}.safetensors")))
-    shared = CountingText()
+    shared = CountingText({INSTRUCTIONS["reach_0"]: np.zeros(384, np.float32)})  # a stale shared entry
     new = ["a paraphrase no checkpoint has seen", INSTRUCTIONS["reach_0"]]
     facs = [PolicyFactory(p).with_instructions(new, text=shared) for p in paths]
     assert calls == [["a paraphrase no checkpoint has seen"]]  # the known instruction came from the cache
     assert all(set(new) <= set(f.lang) for f in facs)
+    for f, p in zip(facs, paths):  # each checkpoint keeps its own embedding of its own instruction
+        np.testing.assert_array_equal(f.lang[INSTRUCTIONS["reach_0"]], load_checkpoint(p).lang_cache[INSTRUCTIONS["reach_0"]])
