@@ -11,7 +11,7 @@ order a sequential test would see in an interleaved evaluation.
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from itertools import combinations
 from typing import Any, Callable, Sequence
 
@@ -21,9 +21,8 @@ import pandas as pd
 from lbmstats.cld import compact_letters
 from lbmstats.dependence import group_dependence, pair_dependences
 from lbmstats.errors import UserError
-from lbmstats.pairtests import CORRECTIONS, adjust, barnard_p, mcnemar_p, welch_p
+from lbmstats.pairtests import adjust, barnard_p, mcnemar_p, welch_p
 from lbmstats.posteriors import (
-    DEFAULT_TC_PRIOR,
     TC_PRIORS,
     BetaPosterior,
     DirichletMeanPosterior,
@@ -32,10 +31,24 @@ from lbmstats.posteriors import (
 )
 from lbmstats.results import AGGREGATE_TASK, Comparison, GroupResult, PairResult, PolicySummary
 from lbmstats.schema import DEFAULT_GROUP, validate_rollouts
-from lbmstats.sequential_family import FAMILY_CORRECTIONS, run_family, shaffer_adjust
-
-METRICS = ("success", "task_completion")
-SUCCESS_TESTS = ("lai", "barnard", "mcnemar")
+from lbmstats.sequential_family import run_family, shaffer_adjust
+from lbmstats.vocabulary import (
+    CORRECTIONS,
+    DEFAULT_TC_PRIOR,
+    METRIC_CHOICES,
+    METRICS,
+    MODES,
+    NULLS,
+    SUCCESS_TESTS,
+    Correction,
+    Interval,
+    Metric,
+    MetricChoice,
+    Mode,
+    Null,
+    SuccessTest,
+    TcPriorName,
+)
 
 
 @dataclass
@@ -50,65 +63,157 @@ class _Arm:
     excluded: int
 
 
-def compare(df: pd.DataFrame, metric: str = "auto", alpha: float = 0.05, by: Sequence[str] | None = None,
-            test: str = "lai", correction: str | None = None, mode: str = "strict", null: str = "independent",
-            level: float = 0.95, seed: int = 0, n_max: int | None = None, aggregate: bool = True, tc_prior: float | str = DEFAULT_TC_PRIOR, n_draws: int = 10000,
-            source: str = "<table>", progress: Callable | None = None,
-            override_session_correction: bool = False) -> Comparison:
-    """Run the comparison on a rollout table.
+@dataclass(frozen=True)
+class CompareSettings:
+    """Everything `compare` is asked to do, validated on construction (one line per bad value).
 
-    metric: "success", "task_completion", "both", or "auto" (both when the table has task completion).
-    alpha: global family-wise error rate per group; each group's pairs share it (Bonferroni: alpha/m
-        per pair with m = k(k-1)/2; Holm as an option for the batch tests).
-    test: success test; "lai" (sequential, paired by trial, exact strict two-sided calibration with
-        n_max = the number of pairs), "barnard" (exact, unpaired) or "mcnemar" (exact, paired).
-        Task completion always uses Welch's t-test.
-    mode, null: the Lai calibration (docs/lai.md): "strict" bounds the chance of any false declaration
-        by the pair's alpha; null "independent" is the worst case over equal policies with independent
-        outcomes (p = 1/2), "discordant" holds whatever the dependence within a pair (more conservative).
-    n_max: the budget the Lai test was planned with (pairs). Default: the number of pairs of the two
-        policies, or, when the table has a `session_n_max` column (exports of `lbmstats unblind`), its
-        value per group, so that compare reproduces a live session that stopped early. Aggregates
-        always use their number of pairs.
-    correction: "bonferroni", "holm" or "shaffer" (None: the `session_correction` column of a
-        session export, else bonferroni). For Lai, holm and shaffer are the sequentially rejective
-        procedures of lbmstats.sequential_family (a decided pair's level passes to the undecided
-        pairs, whose whole paths are re-checked at the larger level); strong FWER <= alpha per group
-        (docs/lai.md). A correction that contradicts the session's is refused unless
-        override_session_correction is set.
-    level: credible level of the reported intervals (equal-tailed).
-    seed: base seed of the Dirichlet posterior draws; each (group, policy) derives its own stream
+    The result carries the settings it ran with (`Comparison.compare_settings`: the correction and
+    grouping resolved) and states them (`Comparison.settings`, the JSON keys of docs/json.md).
+
+    Parameters
+    ----------
+    metric : {"auto", "success", "task_completion", "both"}
+        What is compared: the success rate (Beta posteriors, success test), the mean task
+        completion (Dirichlet posteriors of the mean, Welch's t-test), both, or "auto" (both when
+        the table has task completion).
+    alpha : float
+        Family-wise error rate per group, in (0, 1): the probability of declaring any truly equal
+        pair of a group different is at most alpha (the pairs of a group share it).
+    by : sequence of str, optional
+        Outer grouping columns (default domain, condition); task is always the innermost level.
+    test : {"lai", "barnard", "mcnemar"}
+        Success test: "lai" (sequential, paired by trial, exactly calibrated with n_max = the
+        number of pairs), "barnard" (exact, unpaired) or "mcnemar" (exact, paired). Task completion
+        always uses Welch's t-test.
+    correction : {"bonferroni", "holm", "shaffer"}, optional
+        Multiplicity correction over a group's m = k(k-1)/2 pairs. None: the `session_correction`
+        column of a session export, else bonferroni (alpha/m per pair). For Lai, holm and shaffer
+        are the sequentially rejective procedures of lbmstats.sequential_family (a decided pair's
+        level passes to the undecided pairs, whose whole paths are re-checked at the larger
+        level); strong FWER <= alpha per group (docs/lai.md).
+    mode : {"strict", "per-direction"}
+        Lai calibration: "strict" bounds P(declare a>b) + P(declare b>a) by the pair's level;
+        "per-direction" bounds each side on its own (up to twice the level in total).
+    null : {"independent", "discordant"}
+        Lai null: "independent" is the worst case over equal policies with independent outcomes
+        within a pair (p = 1/2); "discordant" holds whatever the dependence within a pair (more
+        conservative).
+    level : float
+        Credible level of the reported equal-tailed posterior intervals, in (0, 1).
+    seed : int
+        Base seed of the Dirichlet posterior draws; each (group, policy) derives its own stream
         from it, so results do not depend on processing order.
-    tc_prior: prior of the mean task completion (lbmstats.posteriors.TC_PRIORS): "perks" (default,
+    n_max : int, optional
+        The budget (pairs) the Lai test was planned with. Default: the number of pairs of the two
+        policies, or a session export's `session_n_max` column per group, so that compare
+        reproduces a live session that stopped early. Aggregates always use their number of pairs.
+    aggregate : bool
+        Also compare each outer group's tasks pooled ("task": "*"), pairs in round-robin order.
+    tc_prior : {"perks", "uniform", "bootstrap"} or float
+        Prior of the mean task completion (lbmstats.posteriors.TC_PRIORS): "perks" (default,
         measured frequentist coverage of its 95% interval 0.927-0.963, docs/posteriors.md),
         "uniform" (the paper's, which under-covers), "bootstrap", or a concentration per point.
+    n_draws : int
+        Posterior draws of each Dirichlet posterior behind its interval.
+    source : str
+        Name of the table in error messages.
+    progress : callable, optional
+        Wraps the iteration over outer groups (a progress bar); no effect on the results.
+    override_session_correction : bool
+        Allow a `correction` that contradicts a session export's `session_correction`.
     """
-    if not 0 < alpha < 1:
-        raise UserError(f"alpha must be in (0, 1), got {alpha}")
-    if not 0 < level < 1:
-        raise UserError(f"interval level must be in (0, 1), got {level}")
-    if test not in SUCCESS_TESTS:
-        raise UserError(f"unknown test '{test}' (use {', '.join(SUCCESS_TESTS)})")
-    correction = _session_correction(df, correction, override_session_correction)
-    allowed = tuple(dict.fromkeys(CORRECTIONS + FAMILY_CORRECTIONS))
-    if correction not in allowed:
-        raise UserError(f"unknown correction '{correction}' (use {', '.join(allowed)})")
-    outer = list(by) if by else list(DEFAULT_GROUP)
+
+    metric: MetricChoice = "auto"
+    alpha: float = 0.05
+    by: tuple[str, ...] | None = None
+    test: SuccessTest = "lai"
+    correction: Correction | None = None
+    mode: Mode = "strict"
+    null: Null = "independent"
+    level: float = 0.95
+    seed: int = 0
+    n_max: int | None = None
+    aggregate: bool = True
+    tc_prior: float | TcPriorName = DEFAULT_TC_PRIOR
+    n_draws: int = 10000
+    source: str = "<table>"
+    progress: Callable | None = field(default=None, compare=False, repr=False)
+    override_session_correction: bool = False
+
+    def __post_init__(self) -> None:
+        if self.by is not None:
+            object.__setattr__(self, "by", tuple(self.by))
+        if not 0 < self.alpha < 1:
+            raise UserError(f"alpha must be in (0, 1), got {self.alpha}")
+        if not 0 < self.level < 1:
+            raise UserError(f"interval level must be in (0, 1), got {self.level}")
+        if self.test not in SUCCESS_TESTS:
+            raise UserError(f"unknown test '{self.test}' (use {', '.join(SUCCESS_TESTS)})")
+        if self.correction is not None:
+            _check_correction(self.correction)
+        if self.metric not in METRIC_CHOICES:
+            raise UserError(f"unknown metric '{self.metric}' (use success, task_completion or both)")
+        if self.mode not in MODES:
+            raise UserError(f"unknown mode '{self.mode}' (use {' or '.join(MODES)})")
+        if self.null not in NULLS:
+            raise UserError(f"unknown null '{self.null}' (use independent or discordant)")
+        _check_tc_prior(self.tc_prior)
+        if self.n_max is not None and (isinstance(self.n_max, bool) or not isinstance(self.n_max, (int, np.integer))
+                                       or self.n_max < 1):
+            raise UserError(f"n_max must be a positive integer, got {self.n_max}")
+
+    def stated(self, metrics: Sequence[str]) -> dict[str, Any]:
+        """The settings every output states (JSON keys of docs/json.md, in order); tc_prior only
+        when task completion was compared."""
+        out: dict[str, Any] = {"test": self.test, "correction": self.correction, "mode": self.mode,
+                               "null": self.null, "interval_level": self.level, "seed": self.seed,
+                               "group_by": list(self.by) if self.by is not None else list(DEFAULT_GROUP)}
+        if "task_completion" in metrics:
+            out["tc_prior"] = self.tc_prior
+        return out
+
+
+def compare(df: pd.DataFrame, settings: CompareSettings | None = None, **kwargs: Any) -> Comparison:
+    """Run the comparison on a rollout table.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        A rollout table (lbmstats.schema); validated here unless already validated for `by`.
+    settings : CompareSettings, optional
+        What to compare and how (CompareSettings documents every field and its statistical
+        meaning). Default: CompareSettings().
+    **kwargs
+        Fields of CompareSettings by name (metric=, alpha=, test=, ...), as the keyword arguments
+        compare took before the settings object; given with `settings` they override its fields.
+
+    Returns
+    -------
+    Comparison
+        One GroupResult per (metric, group); `compare_settings` is the CompareSettings it ran with
+        (correction and grouping resolved), `settings` the stated settings of the JSON interface.
+    """
+    if settings is None:
+        settings = CompareSettings(**kwargs)
+    elif kwargs:
+        settings = replace(settings, **kwargs)
+    correction = _session_correction(df, settings.correction, settings.override_session_correction)
+    _check_correction(correction)
+    outer = list(settings.by) if settings.by else list(DEFAULT_GROUP)
     if "task" in outer:
         outer.remove("task")  # task is always the innermost level
+    settings = replace(settings, correction=correction, by=tuple(outer))
+    s, source = settings, settings.source
     if df.attrs.get("lbmstats_validated") != outer:
         df = validate_rollouts(df, source=source, group_by=outer)
     has_tc = "task_completion" in df.columns and df["task_completion"].notna().any()
-    if metric == "auto":
-        metrics = ["success", "task_completion"] if has_tc else ["success"]
-    elif metric == "both":
+    if s.metric == "auto":
+        metrics: list[Metric] = ["success", "task_completion"] if has_tc else ["success"]
+    elif s.metric == "both":
         metrics = list(METRICS)
-    elif metric in METRICS:
-        metrics = [metric]
     else:
-        raise UserError(f"unknown metric '{metric}' (use success, task_completion or both)")
+        metrics = [s.metric]
     if "task_completion" in metrics:
-        _check_tc_prior(tc_prior)
         if not has_tc:
             raise UserError(f"{source}: no task_completion values; use --metric success")
         missing = (df["status"] == "ok").to_numpy() & df["task_completion"].isna().to_numpy()
@@ -117,25 +222,22 @@ def compare(df: pd.DataFrame, metric: str = "auto", alpha: float = 0.05, by: Seq
             raise UserError(f"{source}, row {i + 1}, column 'task_completion': missing value "
                             "(needed for --metric task_completion)")
 
-    if n_max is not None and (not isinstance(n_max, (int, np.integer)) or n_max < 1):
-        raise UserError(f"n_max must be a positive integer, got {n_max}")
+    n_max = s.n_max
     budgets = _session_budgets(df, outer) if n_max is None and "session_n_max" in df.columns else {}
     groups = _split(df, outer, with_tc="task_completion" in metrics)
     supports = _task_supports(df) if "task_completion" in metrics else {}
     results: list[GroupResult] = []
-    if null not in ("independent", "discordant"):
-        raise UserError(f"unknown null '{null}' (use independent or discordant)")
-    opts = dict(alpha=alpha, test=test, correction=correction, mode=mode, null=null, level=level, seed=seed,
-                tc_prior=tc_prior, n_draws=n_draws)
+    opts = dict(alpha=s.alpha, test=s.test, correction=correction, mode=s.mode, null=s.null, level=s.level,
+                seed=s.seed, tc_prior=s.tc_prior, n_draws=s.n_draws)
     items = list(groups.items())
-    for outer_key, tasks in (progress(items) if progress else items):
+    for outer_key, tasks in (s.progress(items) if s.progress else items):
         for task, arms in tasks.items():
             group = dict(zip(outer, outer_key)) | {"task": task}
             budget = n_max if n_max is not None else budgets.get(tuple(outer_key) + (task,))
             for m in metrics:
                 sup = supports.get(task) if m == "task_completion" else None
                 results.append(_compare_group(m, group, arms, sup, pooled=False, n_max=budget, **opts))
-        if aggregate and len(tasks) > 1:
+        if s.aggregate and len(tasks) > 1:
             pooled = _pool(tasks)
             group = dict(zip(outer, outer_key)) | {"task": AGGREGATE_TASK}
             for m in metrics:
@@ -143,11 +245,12 @@ def compare(df: pd.DataFrame, metric: str = "auto", alpha: float = 0.05, by: Seq
                 if m == "task_completion":
                     sup = np.unique(np.concatenate([supports[t] for t in tasks]))
                 results.append(_compare_group(m, group, pooled, sup, pooled=True, n_max=None, **opts))
-    settings = {"test": test, "correction": correction, "mode": mode, "null": null, "interval_level": level,
-                "seed": seed, "group_by": outer}
-    if "task_completion" in metrics:
-        settings["tc_prior"] = tc_prior
-    return Comparison(alpha=alpha, results=results, settings=settings)
+    return Comparison(alpha=s.alpha, results=results, settings=settings.stated(metrics), compare_settings=settings)
+
+
+def _check_correction(correction: str) -> None:
+    if correction not in CORRECTIONS:
+        raise UserError(f"unknown correction '{correction}' (use {', '.join(CORRECTIONS)})")
 
 
 def _check_tc_prior(tc_prior: Any) -> None:
@@ -307,9 +410,9 @@ def _rank_within(codes: np.ndarray) -> np.ndarray:
     return rank
 
 
-def _compare_group(metric: str, group: dict[str, Any], arms: list[_Arm], support, pooled: bool, *,
-                   alpha: float, test: str, correction: str, mode: str, null: str, level: float, seed: int,
-                   tc_prior: float, n_draws: int, n_max: int | None) -> GroupResult:
+def _compare_group(metric: Metric, group: dict[str, Any], arms: list[_Arm], support, pooled: bool, *,
+                   alpha: float, test: SuccessTest, correction: Correction, mode: Mode, null: Null, level: float,
+                   seed: int, tc_prior: float | TcPriorName, n_draws: int, n_max: int | None) -> GroupResult:
     k = len(arms)
     m = k * (k - 1) // 2
     summaries: dict[str, dict[str, Any]] = {}
@@ -371,7 +474,7 @@ def _compare_group(metric: str, group: dict[str, Any], arms: list[_Arm], support
     for a in arms:
         s = summaries[a.policy]
         lo, hi = s["posterior"].interval(level)
-        policies.append(PolicySummary(policy=a.policy, n=s["n"], mean=s["mean"], interval=(float(lo), float(hi)),
+        policies.append(PolicySummary(policy=a.policy, n=s["n"], mean=s["mean"], interval=Interval(float(lo), float(hi)),
                                       letters=letters[a.policy], values=s["values"], posterior=s["posterior"],
                                       successes=s["successes"], excluded=a.excluded))
     return GroupResult(metric=metric, group=group, policies=policies, pairs=pairs,
@@ -379,8 +482,8 @@ def _compare_group(metric: str, group: dict[str, Any], arms: list[_Arm], support
                        if checks else None)
 
 
-def _lai_family(group: dict[str, Any], arms: list[_Arm], pooled: bool, *, alpha: float, correction: str,
-                mode: str, null: str, n_max: int | None
+def _lai_family(group: dict[str, Any], arms: list[_Arm], pooled: bool, *, alpha: float, correction: Correction,
+                mode: Mode, null: Null, n_max: int | None
                 ) -> tuple[list[PairResult], dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]]:
     """All pairs' Lai tests of one group under the family correction (one call: sequential_family),
     and each pair's paired outcomes (for the dependence check of the null)."""
@@ -426,7 +529,7 @@ def _lai_family(group: dict[str, Any], arms: list[_Arm], pooled: bool, *, alpha:
     return out, paired
 
 
-def _null_errors(boundary: np.ndarray, n_max: int, level: float, mode: str, null: str) -> tuple[float, float]:
+def _null_errors(boundary: np.ndarray, n_max: int, level: float, mode: Mode, null: Null) -> tuple[float, float]:
     """Exact worst-case (P(a>b), P(b>a)) under `null` of the region a pair was decided with (or its
     final one): the calibration's own numbers when the region is the calibrated one at that level
     (always so under Bonferroni), else one exact DP on the region."""
@@ -439,7 +542,7 @@ def _null_errors(boundary: np.ndarray, n_max: int, level: float, mode: str, null
     return float(pa), float(pb)
 
 
-def _session_correction(df: pd.DataFrame, correction: str | None, override: bool) -> str:
+def _session_correction(df: pd.DataFrame, correction: Correction | None, override: bool) -> str:
     """The correction to use: ours, else the session's (`session_correction`), else bonferroni."""
     vals = []
     if "session_correction" in df.columns:

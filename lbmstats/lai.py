@@ -82,6 +82,7 @@ from scipy import stats
 from scipy.special import xlogy
 
 from lbmstats import calibration_cache
+from lbmstats.vocabulary import A_BETTER, B_BETTER, DECISIONS, MODES, NULLS, UNDECIDED, Decision, Mode, Null
 
 __all__ = [
     "DECISIONS",
@@ -100,13 +101,7 @@ __all__ = [
     "type_one_error_bound_for_boundary",
     "type_one_error_for_boundary",
 ]
-
-A_BETTER: Final = "a>b"
-B_BETTER: Final = "b>a"
-UNDECIDED: Final = "undecided"
-DECISIONS: Final = (A_BETTER, B_BETTER, UNDECIDED)
-MODES: Final = ("strict", "per-direction")
-NULLS: Final = ("independent", "discordant")
+# A_BETTER, B_BETTER, UNDECIDED, DECISIONS, MODES, NULLS: lbmstats.vocabulary's, importable from here too
 
 # 2: the key holds the null (format 1 was calibrated under the all-discordant null only).
 CACHE_FORMAT_VERSION: Final = 2
@@ -424,7 +419,7 @@ class _NullErrors:
     upper_total: float
 
 
-def _null_errors_bounded(boundary: np.ndarray, null: str, calls: int = 1) -> _NullErrors:
+def _null_errors_bounded(boundary: np.ndarray, null: Null, calls: int = 1) -> _NullErrors:
     """Type-I error of ``boundary`` under ``null``, with a rigorous upper bound.
 
     ``null="discordant"``: every pair discordant, P(declare a>b) = sum_d f_a(d).
@@ -480,7 +475,7 @@ def null_errors_for_boundary(boundary: np.ndarray, r: float = 0.5) -> tuple[floa
 
 
 def type_one_error_for_boundary(boundary: np.ndarray,
-                                null: str = "independent") -> tuple[float, float]:
+                                null: Null = "independent") -> tuple[float, float]:
     """Exact worst-case null probabilities (P(declare a>b), P(declare b>a)) within n_max pairs.
 
     ``null="independent"``: equal policies, independent outcomes within a pair, worst case p = 1/2
@@ -494,7 +489,7 @@ def type_one_error_for_boundary(boundary: np.ndarray,
 
 
 def type_one_error_bound_for_boundary(boundary: np.ndarray,
-                                      null: str = "independent") -> tuple[float, float, float]:
+                                      null: Null = "independent") -> tuple[float, float, float]:
     """Rigorous upper bounds (P(a>b), P(b>a), P(any)) on the worst-case null error of ``boundary``:
     float rounding of the DP and the left-out terms (each below 1e-40) included."""
     if null not in NULLS:
@@ -581,7 +576,7 @@ class LaiCalibration:
 
     n_max: int
     alpha: float
-    mode: str
+    mode: Mode
     c: float
     c_sup: float
     boundary: np.ndarray
@@ -589,14 +584,14 @@ class LaiCalibration:
     p_b_null: float
     type_one_error: float
     n_segments_scanned: int = 0
-    null: str = "independent"
+    null: Null = "independent"
     type_one_error_bound: float = math.nan
 
 
 class _Calibrator:
     """Feasibility oracle with memoised DPs (one DP per distinct boundary)."""
 
-    def __init__(self, n_max: int, alpha: float, mode: str, null: str = "independent",
+    def __init__(self, n_max: int, alpha: float, mode: Mode, null: Null = "independent",
                  progress: Any = None) -> None:
         self.n_max, self.alpha, self.mode, self.null = n_max, alpha, mode, null
         self._memo: dict[bytes, _NullErrors] = {}
@@ -773,8 +768,8 @@ def _stderr_progress() -> Any:
     return Progress(*columns, console=console, transient=True)
 
 
-def _calibrate_uncached(n_max: int, alpha: float, mode: str,
-                        null: str = "independent") -> LaiCalibration:
+def _calibrate_uncached(n_max: int, alpha: float, mode: Mode,
+                        null: Null = "independent") -> LaiCalibration:
     progress = _stderr_progress() if n_max >= _PROGRESS_FROM_N_MAX else None
     if progress is None:
         return _search(_Calibrator(n_max, alpha, mode, null))
@@ -823,12 +818,12 @@ def _search(cal: _Calibrator) -> LaiCalibration:
     raise AssertionError("unreachable: lo1 is feasible")  # pragma: no cover
 
 
-def _cache_key(n_max: int, alpha: float, mode: str, null: str = "independent") -> dict[str, Any]:
+def _cache_key(n_max: int, alpha: float, mode: Mode, null: Null = "independent") -> dict[str, Any]:
     return {"format": CACHE_FORMAT_VERSION, "n_max": n_max, "alpha": float(alpha).hex(),
             "mode": mode, "null": null}
 
 
-def _from_cache(n_max: int, alpha: float, mode: str, null: str) -> LaiCalibration | None:
+def _from_cache(n_max: int, alpha: float, mode: Mode, null: Null) -> LaiCalibration | None:
     value = calibration_cache.load(_CACHE_NAMESPACE, _cache_key(n_max, alpha, mode, null))
     if value is None:
         return None
@@ -856,7 +851,7 @@ def _from_cache(n_max: int, alpha: float, mode: str, null: str) -> LaiCalibratio
 
 
 @functools.lru_cache(maxsize=256)
-def _calibrate_cached(n_max: int, alpha: float, mode: str, null: str) -> LaiCalibration:
+def _calibrate_cached(n_max: int, alpha: float, mode: Mode, null: Null) -> LaiCalibration:
     hit = _from_cache(n_max, alpha, mode, null)
     if hit is not None:
         return hit
@@ -870,8 +865,8 @@ def _calibrate_cached(n_max: int, alpha: float, mode: str, null: str) -> LaiCali
     return result
 
 
-def calibrate(n_max: int, alpha: float = 0.05, mode: str = "strict",
-              null: str = "independent", *, use_cache: bool = True) -> LaiCalibration:
+def calibrate(n_max: int, alpha: float = 0.05, mode: Mode = "strict",
+              null: Null = "independent", *, use_cache: bool = True) -> LaiCalibration:
     """Exactly calibrate Lai's constant ``c`` under ``null`` (see the module docstring)."""
     n_max, alpha, mode, null = _check_params(n_max, alpha, mode, null)
     if not use_cache:
@@ -879,8 +874,8 @@ def calibrate(n_max: int, alpha: float = 0.05, mode: str = "strict",
     return _calibrate_cached(n_max, alpha, mode, null)
 
 
-def lai_boundary(n_max: int, alpha: float = 0.05, mode: str = "strict",
-                 null: str = "independent") -> np.ndarray:
+def lai_boundary(n_max: int, alpha: float = 0.05, mode: Mode = "strict",
+                 null: Null = "independent") -> np.ndarray:
     """Read-only ``k*(n)``, n = 1..n_max, of the calibrated test (cached in memory and on disk)."""
     return calibrate(n_max, alpha, mode, null).boundary
 
@@ -946,7 +941,7 @@ class LaiResult:
     are the counts at the stopping pair (at the end if undecided).
     """
 
-    decision: str
+    decision: Decision
     stopped_at: int
     n_pairs: int
     n_discordant: int
@@ -955,7 +950,7 @@ class LaiResult:
     n_max: int
     alpha: float
     c: float
-    mode: str = "strict"
+    mode: Mode = "strict"
 
 
 class LaiTest:
@@ -969,11 +964,11 @@ class LaiTest:
     probability 1/2 (more conservative).  In per-direction mode each side separately is <= ``alpha``.
     """
 
-    def __init__(self, n_max: int, alpha: float = 0.05, mode: str = "strict",
-                 null: str = "independent") -> None:
+    def __init__(self, n_max: int, alpha: float = 0.05, mode: Mode = "strict",
+                 null: Null = "independent") -> None:
         self.calibration = calibrate(n_max, alpha, mode, null)
         self.n_max, self.alpha, self.mode = self.calibration.n_max, self.calibration.alpha, mode
-        self.null: str = self.calibration.null
+        self.null: Null = self.calibration.null
         self.c: float = self.calibration.c
         self.boundary: np.ndarray = self.calibration.boundary
         self.type_one_error: float = self.calibration.type_one_error
@@ -989,7 +984,7 @@ class LaiTest:
         self._decision = UNDECIDED
         self._stopped_at = 0
 
-    def update(self, a: bool, b: bool) -> str:
+    def update(self, a: bool, b: bool) -> Decision:
         """Feed one pair (outcome of A, outcome of B) and return the current decision.
 
         Once decided the decision (and the counts) stay fixed; feeding more than n_max pairs raises.

@@ -16,7 +16,9 @@ from scipy import stats
 from statsmodels.stats.contingency_tables import mcnemar
 from statsmodels.stats.multitest import multipletests
 
-CORRECTIONS = ("bonferroni", "holm")
+from lbmstats.vocabulary import BATCH_CORRECTIONS, BatchCorrection
+
+CORRECTIONS = BATCH_CORRECTIONS  # the corrections multipletests applies here (shaffer: sequential_family)
 
 
 def welch_p(a: np.ndarray, b: np.ndarray) -> float:
@@ -61,7 +63,7 @@ def mcnemar_p(a: np.ndarray, b: np.ndarray) -> float:
     return float(mcnemar(table, exact=True).pvalue)
 
 
-def adjust(p_values: list[float], alpha: float, method: str = "bonferroni") -> tuple[np.ndarray, np.ndarray]:
+def adjust(p_values: list[float], alpha: float, method: BatchCorrection = "bonferroni") -> tuple[np.ndarray, np.ndarray]:
     """Family-wise error control over one group's pairs: (reject, adjusted p-values)."""
     if method not in CORRECTIONS:
         raise ValueError(f"unknown correction '{method}' (use {' or '.join(CORRECTIONS)})")

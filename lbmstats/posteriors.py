@@ -33,10 +33,12 @@ from typing import Any
 import numpy as np
 from scipy import optimize, special, stats
 
-__all__ = ["BetaPosterior", "DEFAULT_TC_PRIOR", "DirichletMeanPosterior", "TC_PRIORS", "dirichlet_mean_intervals",
-           "snap_to_support", "tc_prior_concentration", "tc_support"]
+from lbmstats.vocabulary import DEFAULT_TC_PRIOR, INTERVAL_KINDS, Interval, IntervalKind, TcPriorName
 
-_INTERVAL_KINDS = ("equal-tailed", "hdi")
+__all__ = ["BetaPosterior", "DEFAULT_TC_PRIOR", "DirichletMeanPosterior", "Interval", "TC_PRIORS",
+           "dirichlet_mean_intervals", "snap_to_support", "tc_prior_concentration", "tc_support"]
+
+_INTERVAL_KINDS = INTERVAL_KINDS
 
 
 def _check_level(level: float) -> float:
@@ -177,7 +179,7 @@ class BetaPosterior:
 
     # -- credible intervals ------------------------------------------------------------------
 
-    def interval(self, level: float = 0.95, kind: str = "equal-tailed") -> tuple[float, float]:
+    def interval(self, level: float = 0.95, kind: IntervalKind = "equal-tailed") -> Interval:
         """Credible interval [lo, hi] holding posterior mass exactly `level`.
 
         kind="equal-tailed": lo and hi are the (1 - level)/2 and (1 + level)/2 posterior quantiles.
@@ -191,9 +193,9 @@ class BetaPosterior:
         lv = _check_level(level)
         if kind == "equal-tailed":
             lo, hi = self.ppf(np.array([(1.0 - lv) / 2.0, (1.0 + lv) / 2.0]))
-            return float(lo), float(hi)
+            return Interval(float(lo), float(hi))
         if kind == "hdi":
-            return self._hdi(lv)
+            return Interval(*self._hdi(lv))
         raise ValueError(f"interval kind must be one of {_INTERVAL_KINDS}, got {kind!r}")
 
     def _hdi(self, lv: float) -> tuple[float, float]:
@@ -356,7 +358,7 @@ def tc_support(n_milestones: int | Iterable[int] | None = None, observed: Any = 
 # ---------------------------------------------------------------------------------------------
 
 
-TC_PRIORS: dict[str, str] = {
+TC_PRIORS: dict[TcPriorName, str] = {
     "perks": "Dirichlet(1/K, ..., 1/K) on the K support points (Perks 1947: one pseudo-rollout in "
              "total); when every rollout sits at the top (bottom) support point the interval's upper "
              "(lower) end is that point (Brown, Cai & DasGupta 2001)",
@@ -366,13 +368,12 @@ TC_PRIORS: dict[str, str] = {
 }
 """The named priors of the mean task completion, with what each one is."""
 
-DEFAULT_TC_PRIOR = "perks"
-"""The default prior: its 95% interval's frequentist coverage was measured at 0.927-0.963 on a grid
-of true distributions, 1 at point masses (docs/posteriors.md, benchmarks/coverage_tc.py); the
-paper's "uniform" under-covers badly (down to 0)."""
+# DEFAULT_TC_PRIOR (lbmstats.vocabulary) is "perks": its 95% interval's frequentist coverage was
+# measured at 0.927-0.963 on a grid of true distributions, 1 at point masses (docs/posteriors.md,
+# benchmarks/coverage_tc.py); the paper's "uniform" under-covers badly (down to 0).
 
 
-def tc_prior_concentration(prior: float | str, n_support: int) -> float:
+def tc_prior_concentration(prior: float | TcPriorName, n_support: int) -> float:
     """Dirichlet concentration per support point of a named prior (or a number >= 0 as is).
 
     "perks" -> 1/K, "uniform" -> 1, "bootstrap" -> 0, for K = `n_support` points.
@@ -412,7 +413,7 @@ class DirichletMeanPosterior:
         lazily on first use from numpy.random.default_rng(seed) and cached.
     """
 
-    def __init__(self, values: Any, support: Any = None, prior: float | str = DEFAULT_TC_PRIOR,
+    def __init__(self, values: Any, support: Any = None, prior: float | TcPriorName = DEFAULT_TC_PRIOR,
                  n_draws: int = 10000, seed: int = 0, *, atol: float = 1e-6,
                  boundary: bool | None = None) -> None:
         vals = _as_values(values)
@@ -502,7 +503,7 @@ class DirichletMeanPosterior:
         out.setflags(write=False)
         return out
 
-    def interval(self, level: float = 0.95) -> tuple[float, float]:
+    def interval(self, level: float = 0.95) -> Interval:
         """Equal-tailed credible interval of mu: the (1-level)/2 and (1+level)/2 quantiles of the draws.
 
         With `boundary` (default for the "perks" prior) an end is moved to the support's top
@@ -512,7 +513,7 @@ class DirichletMeanPosterior:
         lv = _check_level(level)
         lo, hi = _interval_from_draws(self.draws[None, :], self.counts[None, :], lv, self.boundary,
                                       self.support)
-        return float(lo[0]), float(hi[0])
+        return Interval(float(lo[0]), float(hi[0]))
 
     def density(self, grid: Any, reflect: bool = True) -> np.ndarray:
         """Posterior density of mu at `grid`: Gaussian KDE (scipy.stats.gaussian_kde) of the draws.
@@ -559,7 +560,7 @@ def _interval_from_draws(draws: np.ndarray, counts: np.ndarray, lv: float, bound
     return lo, hi
 
 
-def dirichlet_mean_intervals(counts: Any, support: Any, prior: float | str = DEFAULT_TC_PRIOR,
+def dirichlet_mean_intervals(counts: Any, support: Any, prior: float | TcPriorName = DEFAULT_TC_PRIOR,
                              level: float = 0.95, n_draws: int = 10000, seed: int = 0,
                              boundary: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Intervals of `DirichletMeanPosterior` for many count vectors at once (coverage studies).

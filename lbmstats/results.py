@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from lbmstats.vocabulary import UNDECIDED, Correction, Decision, Interval, Metric, Mode, Null, PairTest
+
 AGGREGATE_TASK = "*"
 
 
@@ -29,7 +31,7 @@ class PolicySummary:
     policy: str
     n: int
     mean: float
-    interval: tuple[float, float]
+    interval: Interval
     letters: str
     values: np.ndarray = field(repr=False, compare=False)
     posterior: Any = field(default=None, repr=False, compare=False)
@@ -61,9 +63,9 @@ class PairResult:
 
     a: str
     b: str
-    test: str
+    test: PairTest
     alpha: float
-    decision: str
+    decision: Decision
     n_pairs: int
     stopped_at: int | None = None
     p_value: float | None = None
@@ -79,7 +81,7 @@ class PairResult:
 
     @property
     def separated(self) -> bool:
-        return self.decision != "undecided"
+        return self.decision != UNDECIDED
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"a": self.a, "b": self.b, "test": self.test,
@@ -108,7 +110,7 @@ class PairResult:
 class GroupResult:
     """All policies of one group (outer grouping columns + task) for one metric."""
 
-    metric: str  # "success" or "task_completion"
+    metric: Metric
     group: dict[str, Any]
     policies: list[PolicySummary]
     pairs: list[PairResult]
@@ -140,11 +142,19 @@ class GroupResult:
 
 @dataclass(frozen=True)
 class Comparison:
-    """Everything `compare` computed: one GroupResult per (metric, group)."""
+    """Everything `compare` computed: one GroupResult per (metric, group).
+
+    settings: the stated settings (test, correction, mode, null, interval_level, seed, group_by and,
+    with task completion, tc_prior), the keys of the JSON interface; compare_settings: the
+    CompareSettings object behind them.
+    """
 
     alpha: float
     results: list[GroupResult]
     settings: dict[str, Any] = field(default_factory=dict)
+    # the lbmstats.compare.CompareSettings it ran with (correction and grouping resolved); None for
+    # a Comparison built by hand. `settings` is what the outputs state (the JSON keys).
+    compare_settings: Any = field(default=None, repr=False, compare=False)
 
     def select(self, metric: str | None = None, **group: Any) -> list[GroupResult]:
         """The results of one metric whose group matches all given key=value pairs."""
@@ -174,7 +184,7 @@ class Comparison:
 # --------------------------------------------------------------------------------------------------
 # What every output states: the assumptions behind its numbers (docs/compare.md, "What is assumed")
 # --------------------------------------------------------------------------------------------------
-NULLS = {
+NULLS: dict[Null, str] = {
     "independent": ("equal success probability on every initial condition, and the two rollouts of a "
                     "pair independent given it; calibrated at the worst case p = 1/2, where a pair is "
                     "discordant with probability 1/2"),
@@ -182,11 +192,11 @@ NULLS = {
                    "pair; calibrated as if every pair were discordant (a fair coin between the two "
                    "policies)"),
 }
-MODES = {
+MODES: dict[Mode, str] = {
     "strict": "strict: P(declare a>b) + P(declare b>a) <= the pair's level",
     "per-direction": "per-direction: each side <= the pair's level on its own, up to twice it in total",
 }
-CORRECTION_MEANINGS = {
+CORRECTION_MEANINGS: dict[Correction, str] = {
     "bonferroni": "Bonferroni: each of the m pairs at alpha/m",
     "holm": ("Holm's sequentially rejective procedure over the m pairs: while u pairs are undecided each "
              "is tested at alpha/u, and a decided pair's level passes to the undecided ones"),
@@ -197,7 +207,7 @@ FAMILY = ("the m = k(k-1)/2 pairs of policies of one group (one task, or the agg
           "group's tasks, for one metric); groups are not corrected against each other")
 LETTERS = ("policies sharing a letter were not shown different at the family-wise alpha; a shared "
            "letter does not mean they are equivalent")
-BATCH_NULLS = {
+BATCH_NULLS: dict[PairTest, str] = {
     "barnard": "equal success probability, rollouts independent (Barnard's exact test, unpaired)",
     "mcnemar": ("a discordant pair equally likely to favour either policy, any dependence within a pair "
                 "(McNemar's exact test, paired)"),

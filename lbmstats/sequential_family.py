@@ -59,6 +59,8 @@ from typing import Callable, Final, Sequence
 
 import numpy as np
 
+from lbmstats.vocabulary import A_BETTER, B_BETTER, CORRECTIONS, UNDECIDED, Correction, Decision, Mode, Null
+
 __all__ = [
     "FAMILY_CORRECTIONS",
     "FamilyPairOutcome",
@@ -74,9 +76,8 @@ __all__ = [
     "shaffer_bound",
 ]
 
-FAMILY_CORRECTIONS: Final = ("bonferroni", "holm", "shaffer")
+FAMILY_CORRECTIONS: Final = CORRECTIONS  # every correction of lbmstats.vocabulary runs sequentially
 MAX_SHAFFER_POLICIES: Final = 9  # Bell(9) = 21147 set partitions
-UNDECIDED: Final = "undecided"
 NEVER: Final = np.iinfo(np.int64).max
 
 
@@ -98,9 +99,9 @@ class Ladder:
     n_max: int
     alpha: float
     m: int
-    mode: str
-    null: str
-    correction: str
+    mode: Mode
+    null: Null
+    correction: Correction
     levels: tuple[float, ...]
     boundaries: np.ndarray  # (L, n_max), read-only
     errors: tuple[float, ...]
@@ -111,7 +112,7 @@ class Ladder:
         return len(self.levels)
 
     @classmethod
-    def frozen(cls, boundary: np.ndarray, alpha: float, m: int, mode: str, null: str,
+    def frozen(cls, boundary: np.ndarray, alpha: float, m: int, mode: Mode, null: Null,
                type_one_error: float) -> "Ladder":
         """A one-level (Bonferroni) ladder from a boundary frozen elsewhere (a session plan)."""
         b = np.asarray(boundary, dtype=np.int64)[None, :].copy()
@@ -131,7 +132,7 @@ def _union(b1: np.ndarray, b2: np.ndarray) -> np.ndarray:
     return np.where(both, np.minimum(b1, b2), np.maximum(b1, b2)).astype(np.int64)
 
 
-def _error(boundary: np.ndarray, mode: str, null: str) -> float:
+def _error(boundary: np.ndarray, mode: Mode, null: Null) -> float:
     from lbmstats.lai import type_one_error_for_boundary
 
     pa, pb = type_one_error_for_boundary(boundary, null)
@@ -145,8 +146,8 @@ def _contains(big: np.ndarray, small: np.ndarray) -> bool:
 
 
 @functools.lru_cache(maxsize=128)
-def ladder(n_max: int, alpha: float, m: int, correction: str = "holm", mode: str = "strict",
-           null: str = "independent") -> Ladder:
+def ladder(n_max: int, alpha: float, m: int, correction: Correction = "holm", mode: Mode = "strict",
+           null: Null = "independent") -> Ladder:
     """The nested ladder of Lai boundaries for a family of ``m`` pairs (see the module docstring)."""
     from lbmstats.lai import boundary_for_c, calibrate
 
@@ -350,7 +351,7 @@ def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> np.ndarra
     return out
 
 
-def level_index_fn(correction: str, m: int, k: int | None = None,
+def level_index_fn(correction: Correction, m: int, k: int | None = None,
                    pairs: Sequence[tuple[int, int]] | None = None) -> Callable[[np.ndarray], np.ndarray]:
     """divisor(decided) -> j: the current level alpha/j of a family, for decided masks (S, m)."""
     if correction == "bonferroni":
@@ -371,13 +372,13 @@ def level_index_fn(correction: str, m: int, k: int | None = None,
     raise ValueError(f"correction must be one of {FAMILY_CORRECTIONS}, got {correction!r}")
 
 
-def _row_of(divisor: np.ndarray, m: int, correction: str) -> np.ndarray:
+def _row_of(divisor: np.ndarray, m: int, correction: Correction) -> np.ndarray:
     if correction == "bonferroni":
         return np.zeros_like(divisor)
     return m - np.clip(divisor, 1, m)
 
 
-def decide_family(tau: np.ndarray, side: np.ndarray, m: int, correction: str,
+def decide_family(tau: np.ndarray, side: np.ndarray, m: int, correction: Correction,
                   divisor: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The sequentially rejective procedure for S families at once, on a common clock.
 
@@ -431,7 +432,7 @@ class FamilyPairOutcome:
     one), k*(n) for n = 1..n_max.
     """
 
-    decision: str
+    decision: Decision
     stopped_at: int | None
     n_pairs: int
     n_discordant: int
@@ -442,7 +443,7 @@ class FamilyPairOutcome:
 
 
 def run_family(paths: Sequence[tuple[np.ndarray, np.ndarray]], n_max: int | Sequence[int], alpha: float,
-               correction: str = "holm", mode: str = "strict", null: str = "independent",
+               correction: Correction = "holm", mode: Mode = "strict", null: Null = "independent",
                clocks: Sequence[np.ndarray] | None = None, k: int | None = None,
                pairs: Sequence[tuple[int, int]] | None = None,
                ladders: Sequence[Ladder] | None = None) -> list[FamilyPairOutcome]:
@@ -501,7 +502,7 @@ def run_family(paths: Sequence[tuple[np.ndarray, np.ndarray]], n_max: int | Sequ
             n_used, decision, stopped = len(xa), UNDECIDED, None
         else:
             n_used = int(np.searchsorted(clock, when[p], side="right"))
-            decision, stopped = ("a>b" if dside[p] > 0 else "b>a"), n_used
+            decision, stopped = (A_BETTER if dside[p] > 0 else B_BETTER), n_used
         disc = xa[:n_used] != xb[:n_used]
         wa = int(np.sum(disc & xa[:n_used]))
         nd = int(disc.sum())
@@ -555,9 +556,9 @@ class FamilySimulation:
     p: tuple[float, ...]
     n_max: int
     alpha: float
-    correction: str
-    mode: str
-    null: str
+    correction: Correction
+    mode: Mode
+    null: Null
     n_sessions: int
     seed: int
     when: np.ndarray
@@ -614,8 +615,8 @@ class FamilySimulation:
         return out
 
 
-def simulate_family(p: Sequence[float], n_max: int, alpha: float = 0.05, correction: str = "holm",
-                    mode: str = "strict", null: str = "independent", n_sessions: int = 10000,
+def simulate_family(p: Sequence[float], n_max: int, alpha: float = 0.05, correction: Correction = "holm",
+                    mode: Mode = "strict", null: Null = "independent", n_sessions: int = 10000,
                     seed: int = 0, chunk: int = 5000) -> FamilySimulation:
     """Seeded simulation of whole sessions: k = len(p) policies, independent Bernoulli(p_i)
     outcomes per bundle, every pair's Lai test under ``correction`` (the same ladder and decision
