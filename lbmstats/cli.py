@@ -10,6 +10,7 @@ from typing import Optional
 import typer
 
 from lbmstats.errors import UserError
+from lbmstats.vocabulary import CORRECTIONS, METRIC_CHOICES, MODES, NULLS, SUCCESS_TESTS, TC_PRIOR_NAMES, choice_enum
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode=None,  # plain click help: wraps at 80 columns, never cuts option names
@@ -30,45 +31,19 @@ def _main(version: bool = typer.Option(False, "--version", callback=_version, is
     """Statistics-first evaluation of robot manipulation policies."""
 
 
-class Metric(str, Enum):
-    auto = "auto"
-    success = "success"
-    task_completion = "task_completion"
-    both = "both"
-
-
-class Test(str, Enum):
-    lai = "lai"
-    barnard = "barnard"
-    mcnemar = "mcnemar"
+# the choices of the analysis options: lbmstats.vocabulary's words
+Metric = choice_enum("Metric", METRIC_CHOICES)
+Test = choice_enum("Test", SUCCESS_TESTS)
+Correction = choice_enum("Correction", CORRECTIONS)
+Null = choice_enum("Null", NULLS)
+TcPrior = choice_enum("TcPrior", TC_PRIOR_NAMES)
+Mode = choice_enum("Mode", MODES)
 
 
 class Format(str, Enum):
     table = "table"
     json = "json"
     csv = "csv"
-
-
-class Correction(str, Enum):
-    bonferroni = "bonferroni"
-    holm = "holm"
-    shaffer = "shaffer"
-
-
-class Null(str, Enum):
-    independent = "independent"
-    discordant = "discordant"
-
-
-class TcPrior(str, Enum):
-    perks = "perks"
-    uniform = "uniform"
-    bootstrap = "bootstrap"
-
-
-class Mode(str, Enum):
-    strict = "strict"
-    per_direction = "per-direction"
 
 
 @app.command()
@@ -102,6 +77,7 @@ def compare(
     """Compare all policies of each (domain, condition, task) group, with letters."""
     from lbmstats import report
     from lbmstats.atomic import atomic_write_many, check_output_path
+    from lbmstats.compare import CompareSettings
     from lbmstats.compare import compare as run_compare
 
     rollouts = _input_table(rollouts, example, seed, n_max)
@@ -115,16 +91,18 @@ def compare(
     outer = [c.strip() for c in by.split(",") if c.strip()] if by else None
     if (against is not None or summary) and fmt is not Format.table:
         raise UserError("--against and --summary print text: use them with --format table")
+    settings = CompareSettings(
+        metric=metric.value, alpha=alpha, by=outer, test=test.value,
+        correction=correction.value if correction is not None else None,
+        override_session_correction=override_session_correction, mode=mode.value, null=null.value, level=level,
+        seed=seed, n_max=n_max, aggregate=not no_aggregate, tc_prior=tc_prior.value, source=str(rollouts),
+        progress=_progress("comparing groups") if sys.stderr.isatty() else None)
     df = _read_or_suggest_import(rollouts, outer)
     if against is not None:  # a bad letters table fails before the comparison runs
         from lbmstats.against import read_letters
 
         letters_ref = read_letters(against)
-    progress = _progress("comparing groups") if sys.stderr.isatty() else None
-    result = run_compare(df, metric=metric.value, alpha=alpha, by=outer, test=test.value,
-                                 correction=correction.value if correction is not None else None,
-                                 override_session_correction=override_session_correction, mode=mode.value, null=null.value, level=level, seed=seed, n_max=n_max,
-                                 aggregate=not no_aggregate, tc_prior=tc_prior.value, source=str(rollouts), progress=progress)
+    result = run_compare(df, settings)
     if against is not None or summary:
         from lbmstats.against import against_text, summary_text
 
@@ -206,6 +184,7 @@ def report(
     """Write a shareable report: settings, letters, figures, pair tables and a Methods paragraph."""
     from lbmstats import report_html
     from lbmstats.atomic import check_output_path
+    from lbmstats.compare import CompareSettings
     from lbmstats.compare import compare as run_compare
 
     rollouts = _input_table(rollouts, example, seed, n_max)
@@ -213,13 +192,14 @@ def report(
         raise UserError(f"-o {output}: the page is HTML, name it .html (or use --format pdf|png|svg)")
     check_output_path(output, "--output")
     outer = [c.strip() for c in by.split(",") if c.strip()] if by else None
+    settings = CompareSettings(
+        metric=metric.value, alpha=alpha, by=outer, test=test.value,
+        correction=correction.value if correction is not None else None,
+        override_session_correction=override_session_correction, mode=mode.value, null=null.value, level=level,
+        seed=seed, n_max=n_max, aggregate=not no_aggregate, tc_prior=tc_prior.value, source=str(rollouts),
+        progress=_progress("comparing groups") if sys.stderr.isatty() else None)
     df = _read_or_suggest_import(rollouts, outer)
-    progress = _progress("comparing groups") if sys.stderr.isatty() else None
-    result = run_compare(df, metric=metric.value, alpha=alpha, by=outer, test=test.value,
-                         correction=correction.value if correction is not None else None,
-                         override_session_correction=override_session_correction, mode=mode.value,
-                         null=null.value, level=level, seed=seed, n_max=n_max, aggregate=not no_aggregate,
-                         tc_prior=tc_prior.value, source=str(rollouts), progress=progress)
+    result = run_compare(df, settings)
     if fmt is ReportFormat.html:
         has_success = any(r.metric == "success" for r in result.results)
         note = report_html.derived_success_note(df) if has_success else None
@@ -321,13 +301,13 @@ def _register_plugins() -> None:
 def main(argv: list[str] | None = None) -> None:
     """Entry point: user errors and usage errors become one line on stderr and exit code 2;
     SIGINT (also when inherited as ignored) quits with one "interrupted" line and code 130."""
-    from lbmstats.entry import printable, run_typer
+    from lbmstats.entry import error_line, run_typer
 
     try:
         _register_plugins()
         code = run_typer(app, argv, "lbmstats")
     except UserError as e:
-        typer.echo(f"lbmstats: error: {printable(e)}", err=True)
+        typer.echo(error_line("lbmstats", e), err=True)
         raise SystemExit(2) from None
     except typer.Abort:
         typer.echo("lbmstats: aborted", err=True)
@@ -342,7 +322,7 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(0) from None
         hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
         message = " ".join(e.format_message().split())
-        typer.echo(f"lbmstats: error: {printable(message)}{hint}", err=True)
+        typer.echo(error_line("lbmstats", message) + hint, err=True)
         raise SystemExit(getattr(e, "exit_code", 2)) from None
     raise SystemExit(code)
 

@@ -4,6 +4,8 @@
   in a script) inherits SIGINT as *ignored*, and Python then never raises KeyboardInterrupt.
   `run_typer` restores Python's handler, so Ctrl-C / `kill -INT` always quits, with one
   "<prog>: interrupted" line and exit code 130.
+- A user error (lbmstats.errors.UserError, the one base class of every error a person can fix,
+  in all three CLIs) is printed as one line "<prog>: error: …" (`error_line`), exit code 2.
 - Warnings (ours and those of pandas, numpy, ...) are printed as one line "<prog>: warning: …".
 - Text that came from data (policy, task, condition names) and is printed to a terminal goes
   through `printable`: control characters (terminal escape sequences, newlines) are shown as
@@ -33,6 +35,11 @@ def printable(text: object) -> str:
         return f"\\x{c:02x}" if c < 0x100 else f"\\u{c:04x}"
 
     return _UNSAFE.sub(esc, str(text))
+
+
+def error_line(prog: str, message: object) -> str:
+    """The one form in which every CLI reports a user error: '<prog>: error: <message>', printable."""
+    return f"{prog}: error: {printable(message)}"
 
 
 def markup_safe(text: object) -> str:

@@ -27,12 +27,14 @@ def _main(version: bool = typer.Option(False, "--version", callback=_version, is
     """The version option; the commands are below."""
 
 
-class UserError(Exception):
-    """Bad input: reported as one line, exit code 2."""
+# bad input (reported as one line, exit code 2): lbmstats' one user-error class
+from lbmstats.errors import UserError  # noqa: E402
 
 
 def _fail(msg: str) -> None:
-    typer.echo(f"error: {msg}", err=True)
+    from lbmstats.entry import error_line
+
+    typer.echo(error_line("lbmstats-policy", msg), err=True)
     raise typer.Exit(2)
 
 
@@ -310,13 +312,12 @@ def main() -> None:
     """Console-script entry point (SIGINT quits with one "interrupted" line, lbmstats.entry)."""
     import click
 
-    from lbmstats.entry import printable, run_typer
-    from lbmstats.errors import UserError as LbmstatsUserError
+    from lbmstats.entry import error_line, run_typer
 
     try:
         code = run_typer(app, None, "lbmstats-policy")
-    except (UserError, LbmstatsUserError) as exc:  # e.g. an output that cannot be written
-        typer.echo(f"error: {printable(exc)}", err=True)
+    except UserError as exc:  # e.g. an output that cannot be written
+        typer.echo(error_line("lbmstats-policy", exc), err=True)
         code = 2
     except click.exceptions.ClickException as exc:
         exc.show()

@@ -1,6 +1,6 @@
 """`lbmstats-sim`: run paired campaigns, record demonstrations, render initial conditions, list tasks.
 
-Bad input prints one line `error: ...` and exits with code 2 (no traceback).
+Bad input prints one line `lbmstats-sim: error: ...` and exits with code 2 (no traceback).
 """
 from __future__ import annotations
 
@@ -28,8 +28,8 @@ def _main(version: bool = typer.Option(False, "--version", callback=_version, is
     """The version option; the commands are below."""
 
 
-class UsageError(Exception):
-    """Bad user input: reported as one line, exit code 2."""
+# bad user input (reported as one line, exit code 2): lbmstats' one user-error class
+from lbmstats.errors import UserError as UsageError  # noqa: E402
 
 
 def _split_specs(values: list[str], kind: str) -> list[str]:
@@ -285,13 +285,12 @@ def list_tasks() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Console entry point; returns the exit code (2 for bad input, 130 when interrupted)."""
-    from lbmstats.entry import printable, run_typer
-    from lbmstats.errors import UserError
+    from lbmstats.entry import error_line, run_typer
 
     try:
         return run_typer(app, argv, "lbmstats-sim")
-    except (UsageError, UserError) as e:
-        typer.echo(f"error: {printable(e)}", err=True)
+    except UsageError as e:
+        typer.echo(error_line("lbmstats-sim", e), err=True)
         return 2
     except typer.Exit as e:
         return int(e.exit_code or 0)
@@ -306,10 +305,10 @@ def main(argv: list[str] | None = None) -> int:
         if hasattr(e, "format_message") and hasattr(e, "exit_code"):
             msg = e.format_message()
             if msg:
-                typer.echo(f"error: {msg}", err=True)
+                typer.echo(error_line("lbmstats-sim", msg), err=True)
             return 2
         if isinstance(e, (ValueError, FileNotFoundError)):
-            typer.echo(f"error: {printable(e)}", err=True)
+            typer.echo(error_line("lbmstats-sim", e), err=True)
             return 2
         raise
 

@@ -286,11 +286,11 @@ def test_output_that_is_a_folder_or_under_a_file(tmp_path, table):
     for name, args in _commands(tmp_path, table, folder).items():
         if args[-1] != folder:
             args[-1].mkdir(exist_ok=True)
-        line = one_error(lbm(*args), prefix="error: " if name == "import dryad" else "lbmstats: error: ")
+        line = one_error(lbm(*args))
         assert "is a folder" in line, name
     under = table / "x.txt"
     for name, args in _commands(tmp_path, table, under).items():
-        line = one_error(lbm(*args), prefix="error: " if name == "import dryad" else "lbmstats: error: ")
+        line = one_error(lbm(*args))
         assert "is a file, not a folder" in line, name
 
 
@@ -306,7 +306,7 @@ def test_unblind_into_a_folder_leaves_the_session_blind(tmp_path):
 
 def test_output_in_a_read_only_folder_keeps_the_old_file(tmp_path, table, read_only):
     for name, args in _commands(tmp_path, table, read_only / "old.txt").items():
-        line = one_error(lbm(*args), prefix="error: " if name == "import dryad" else "lbmstats: error: ")
+        line = one_error(lbm(*args))
         assert "cannot write" in line, name
     assert (read_only / "old.txt").read_text() == "old"
     assert sorted(p.name for p in read_only.iterdir()) == ["old.txt"]
@@ -360,7 +360,7 @@ def test_sim_run_refuses_bad_outputs_before_simulating(tmp_path):
         err = io.StringIO()
         with contextlib.redirect_stderr(err):
             rc = main(["run", "-t", "mug_on_coaster", "-n", "1", "-e", "serial", "-o", str(out)])
-        assert rc == 2 and err.getvalue().startswith("error: ") and message in err.getvalue()
+        assert rc == 2 and err.getvalue().startswith("lbmstats-sim: error: ") and message in err.getvalue()
         assert err.getvalue().count("\n") == 1
     err = io.StringIO()
     with contextlib.redirect_stderr(err):

@@ -33,7 +33,7 @@ def _run(files: list[Path], output: Path, build: Callable[[], object],
     import pyarrow.parquet as pq
 
     from lbmstats.atomic import atomic_write_many, check_output_path
-    from lbmstats.entry import printable
+    from lbmstats.entry import error_line
     from lbmstats.schema import to_arrow, validate_rollouts
 
     extras = extras or {}
@@ -59,10 +59,10 @@ def _run(files: list[Path], output: Path, build: Callable[[], object],
             writes[path], what[path] = (lambda f, d=data: f.write(d)), flag
         atomic_write_many(writes, what=what)
     except UserError as e:
-        print(f"error: {printable(e)}", file=sys.stderr)
+        print(error_line("lbmstats", e), file=sys.stderr)
         raise typer.Exit(2) from None
     except OSError as e:
-        print(f"error: {printable(e.filename or output)}: {e.strerror or e}", file=sys.stderr)
+        print(error_line("lbmstats", f"{e.filename or output}: {e.strerror or e}"), file=sys.stderr)
         raise typer.Exit(2) from None
     df = result.df
     for note in result.notes:
@@ -124,7 +124,10 @@ def dryad(
 
     extras = {letters: ("--letters", letters_csv)} if letters is not None else None
     if letters is not None and letters.suffix.lower() != ".csv":
-        print(f"error: --letters {letters}: the letters are written as CSV; use a .csv name", file=sys.stderr)
+        from lbmstats.entry import error_line
+
+        print(error_line("lbmstats", f"--letters {letters}: the letters are written as CSV; use a .csv name"),
+              file=sys.stderr)
         raise typer.Exit(2)
     _run(files, output, build, extras)
     if letters is not None:

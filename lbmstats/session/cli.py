@@ -21,6 +21,7 @@ import typer
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.parse import outcome_contradiction
+from lbmstats.vocabulary import CORRECTIONS, choice_enum
 
 
 class OutFormat(str, Enum):
@@ -28,10 +29,7 @@ class OutFormat(str, Enum):
     json = "json"
 
 
-class SessionCorrection(str, Enum):
-    bonferroni = "bonferroni"
-    holm = "holm"
-    shaffer = "shaffer"
+SessionCorrection = choice_enum("SessionCorrection", CORRECTIONS)
 
 
 class FailStatus(str, Enum):

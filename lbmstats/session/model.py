@@ -11,6 +11,8 @@ from itertools import combinations
 
 import numpy as np
 
+from lbmstats.vocabulary import Correction, Mode
+
 STATUSES = ("ok", "infra_failure", "invalid")
 
 
@@ -34,7 +36,7 @@ class Plan:
     n_max: int
     alpha: float
     alpha_pair: float
-    mode: str
+    mode: Mode
     condition: str
     milestones: tuple[str, ...]
     initial_conditions: tuple[str, ...]
@@ -51,7 +53,7 @@ class Plan:
     plan_hash: str = ""
     # family correction of the pairs' Lai tests (lbmstats.sequential_family); plans written before
     # it existed are Bonferroni
-    correction: str = "bonferroni"
+    correction: Correction = "bonferroni"
 
     @property
     def k(self) -> int:

@@ -22,6 +22,7 @@ import numpy as np
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.plan import bonferroni_alpha
+from lbmstats.vocabulary import Correction, Mode
 
 
 @dataclass(frozen=True)
@@ -84,7 +85,7 @@ def _check(p_a: float, p_b: float, k: int, alpha: float) -> None:
 
 
 def pair_power(p_a: float, p_b: float, n_max: int, k: int = 2, alpha: float = 0.05,
-               mode: str = "strict") -> PowerResult:
+               mode: Mode = "strict") -> PowerResult:
     """Exact operating characteristics of one pair in a session of k policies and n_max bundles."""
     from lbmstats.lai import LaiTest
 
@@ -102,7 +103,7 @@ def pair_power(p_a: float, p_b: float, n_max: int, k: int = 2, alpha: float = 0.
 
 
 def least_n_max(p_a: float, p_b: float, target: float, k: int = 2, alpha: float = 0.05,
-                mode: str = "strict", limit: int = 5000, confirm_window: int = 10,
+                mode: Mode = "strict", limit: int = 5000, confirm_window: int = 10,
                 progress: Callable[[int], None] | None = None) -> PowerResult:
     """The smallest n_max whose P(declare the better policy) >= target (see module docstring).
 
@@ -163,8 +164,8 @@ class SessionPower:
     p: tuple[float, ...]
     n_max: int
     alpha: float
-    correction: str
-    mode: str
+    correction: Correction
+    mode: Mode
     n_sessions: int
     seed: int
     pairs: list[dict[str, Any]]
@@ -206,7 +207,7 @@ def _check_session(p: Any, alpha: float, correction: str, n_sessions: int) -> tu
     return rates
 
 
-def session_power(p: Any, n_max: int, alpha: float = 0.05, correction: str = "holm", mode: str = "strict",
+def session_power(p: Any, n_max: int, alpha: float = 0.05, correction: Correction = "holm", mode: Mode = "strict",
                   n_sessions: int = 20000, seed: int = 0) -> SessionPower:
     """Per pair and full-ranking power of a whole session (see SessionPower)."""
     from lbmstats.sequential_family import simulate_family
@@ -229,8 +230,8 @@ def session_power(p: Any, n_max: int, alpha: float = 0.05, correction: str = "ho
                         ad, ad_se, fr, fr_se, eb, eb_se)
 
 
-def least_n_max_session(p: Any, target: float, alpha: float = 0.05, correction: str = "holm",
-                        mode: str = "strict", n_sessions: int = 5000, seed: int = 0, limit: int = 2000,
+def least_n_max_session(p: Any, target: float, alpha: float = 0.05, correction: Correction = "holm",
+                        mode: Mode = "strict", n_sessions: int = 5000, seed: int = 0, limit: int = 2000,
                         progress: Callable[[int], None] | None = None) -> SessionPower:
     """Smallest n_max whose simulated P(full ranking) >= target: doubling, then bisection, every
     n_max simulated with the same seed (common random numbers). The result is a simulation

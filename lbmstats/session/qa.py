@@ -25,6 +25,7 @@ import pandas as pd
 from scipy import stats
 
 from lbmstats.session.errors import SessionError
+from lbmstats.vocabulary import Interval
 
 DEFAULT_KEY = ("domain", "condition", "task", "policy", "trial")
 
@@ -35,7 +36,7 @@ class Kappa:
 
     kappa: float | None  # None when chance agreement is 1 (both raters constant and equal)
     se: float | None
-    interval: tuple[float, float] | None
+    interval: Interval | None
     observed_agreement: float
     chance_agreement: float
     n: int
@@ -71,7 +72,7 @@ def cohens_kappa(x: Sequence[bool], y: Sequence[bool], level: float = 0.95) -> K
     var = (diag + off - (k - pe * (1 - k)) ** 2) / (n * (1 - pe) ** 2)
     se = math.sqrt(max(var, 0.0))
     z = stats.norm.ppf(0.5 + level / 2)
-    return Kappa(float(k), se, (max(-1.0, k - z * se), min(1.0, k + z * se)), po, pe, n)
+    return Kappa(float(k), se, Interval(max(-1.0, k - z * se), min(1.0, k + z * se)), po, pe, n)
 
 
 @dataclass(frozen=True)
@@ -80,7 +81,7 @@ class Rate:
 
     discrepant: int
     n: int
-    interval: tuple[float, float] | None
+    interval: Interval | None
 
     @property
     def rate(self) -> float | None:
@@ -95,7 +96,7 @@ def _rate(d: int, n: int, level: float) -> Rate:
     if n == 0:
         return Rate(0, 0, None)
     ci = stats.binomtest(d, n).proportion_ci(confidence_level=level, method="exact")
-    return Rate(d, n, (float(ci.low), float(ci.high)))
+    return Rate(d, n, Interval(float(ci.low), float(ci.high)))
 
 
 @dataclass(frozen=True)

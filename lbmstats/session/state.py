@@ -27,15 +27,14 @@ import numpy as np
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.model import Entry, Plan
-
-UNDECIDED = "undecided"
+from lbmstats.vocabulary import UNDECIDED, Decision
 
 
 @dataclass(frozen=True)
 class PairOutcome:
     """The sequential test of one pair of blind codes on the first `n_pairs` counted bundles."""
 
-    decision: str  # "a>b", "b>a" or "undecided"
+    decision: Decision
     stopped_at: int | None  # bundle (1-based, within the counted prefix) at which it stopped
     n_pairs: int  # paired observations used: stopped_at if decided, else all available
     n_discordant: int

@@ -95,7 +95,7 @@ def test_cli_bad_input_is_one_line_and_exit_2(argv, msg, capsys):
 def test_cli_subprocess_exit_code():
     r = subprocess.run([sys.executable, "-m", "lbmstats_sim.cli", "run", "--tasks", "x", "-o", "y.parquet"],
                        capture_output=True, text=True, check=False)
-    assert r.returncode == 2 and r.stderr.strip().startswith("error:") and "Traceback" not in r.stderr
+    assert r.returncode == 2 and r.stderr.strip().startswith("lbmstats-sim: error:") and "Traceback" not in r.stderr
 
 
 def test_parse_policy_errors():

@@ -217,7 +217,7 @@ def test_bad_checkouts_give_one_line_errors_and_cli_exit_2(tmp_path, what, msg, 
     capsys.readouterr()
     rc = main(["render", "--task", "mug_on_coaster", "--out", str(tmp_path / "x.png"), "--menagerie", str(root)])
     err = capsys.readouterr().err
-    assert rc == 2 and err.startswith("error: ") and msg in err and err.count("\n") == 1
+    assert rc == 2 and err.startswith("lbmstats-sim: error: ") and msg in err and err.count("\n") == 1
     assert not (tmp_path / "x.png").exists()
 
 
