@@ -24,6 +24,7 @@ import pandas as pd
 
 from lbmstats.errors import RolloutTableError, UserError
 from lbmstats.results import AGGREGATE_TASK, Comparison, GroupResult
+from lbmstats.vocabulary import A_BETTER, UNDECIDED
 
 __all__ = ["Check", "against_text", "check", "read_letters", "summary_text"]
 
@@ -147,11 +148,11 @@ def _counts(r: GroupResult) -> str:
 def _pair_verdict(r: GroupResult, a: str, b: str) -> str:
     for p in r.pairs:
         if {p.a, p.b} == {a, b}:
-            if p.decision == "undecided":
+            if p.decision == UNDECIDED:
                 how = (f"undecided after {p.n_pairs} pairs" if p.test == "lai"
                        else f"undecided, p={p.p_value:.3g}" if p.p_value is not None else "undecided")
             else:
-                winner, loser = (p.a, p.b) if p.decision == "a>b" else (p.b, p.a)
+                winner, loser = (p.a, p.b) if p.decision == A_BETTER else (p.b, p.a)
                 how = f"{winner} > {loser}" + (f" at pair {p.stopped_at}/{p.n_pairs}" if p.stopped_at
                                                 else f", p={p.p_value:.3g}" if p.p_value is not None else "")
             return f"{p.test} at alpha={p.alpha:.3g}: {how}"

@@ -40,6 +40,7 @@ from lbmstats.vocabulary import (
     MODES,
     NULLS,
     SUCCESS_TESTS,
+    UNDECIDED,
     Correction,
     Interval,
     Metric,
@@ -191,7 +192,8 @@ def compare(df: pd.DataFrame, settings: CompareSettings | None = None, **kwargs:
     -------
     Comparison
         One GroupResult per (metric, group); `compare_settings` is the CompareSettings it ran with
-        (correction and grouping resolved), `settings` the stated settings of the JSON interface.
+        (correction and grouping resolved, progress dropped), `settings` the stated settings of the
+        JSON interface.
     """
     if settings is None:
         settings = CompareSettings(**kwargs)
@@ -245,7 +247,9 @@ def compare(df: pd.DataFrame, settings: CompareSettings | None = None, **kwargs:
                 if m == "task_completion":
                     sup = np.unique(np.concatenate([supports[t] for t in tasks]))
                 results.append(_compare_group(m, group, pooled, sup, pooled=True, n_max=None, **opts))
-    return Comparison(alpha=s.alpha, results=results, settings=settings.stated(metrics), compare_settings=settings)
+    # the result keeps what shaped it; the progress display did not (and may hold a console)
+    return Comparison(alpha=s.alpha, results=results, settings=settings.stated(metrics),
+                      compare_settings=replace(settings, progress=None))
 
 
 def _check_correction(correction: str) -> None:
@@ -517,7 +521,7 @@ def _lai_family(group: dict[str, Any], arms: list[_Arm], pooled: bool, *, alpha:
                                                           paths):
         a, b = arms[i], arms[j]
         if n_pairs == 0:
-            out.append(PairResult(a.policy, b.policy, "lai", o.alpha, "undecided", 0, stopped_at=0,
+            out.append(PairResult(a.policy, b.policy, "lai", o.alpha, UNDECIDED, 0, stopped_at=0,
                                   unpaired=unpaired))
             continue
         paired[(a.policy, b.policy)] = path

@@ -11,6 +11,7 @@ from rich.table import Table
 
 from lbmstats.entry import markup_safe, printable
 from lbmstats.results import Comparison, GroupResult, assumption_lines, assumptions
+from lbmstats.vocabulary import A_BETTER, B_BETTER, UNDECIDED
 
 
 def to_json(comparison: Comparison) -> str:
@@ -63,10 +64,10 @@ def _title(r: GroupResult) -> str:
 
 
 def _pair_line(p) -> str:
-    verdict = {"a>b": f"{p.a} > {p.b}", "b>a": f"{p.b} > {p.a}", "undecided": f"{p.a} ~ {p.b}"}[p.decision]
+    verdict = {A_BETTER: f"{p.a} > {p.b}", B_BETTER: f"{p.b} > {p.a}", UNDECIDED: f"{p.a} ~ {p.b}"}[p.decision]
     extra = []
     if p.test == "lai":
-        extra.append(f"stopped at pair {p.stopped_at}/{p.n_pairs}" if p.decision != "undecided"
+        extra.append(f"stopped at pair {p.stopped_at}/{p.n_pairs}" if p.decision != UNDECIDED
                      else f"undecided after {p.n_pairs} pairs")
     if p.p_value is not None:
         extra.append(f"p={p.p_value:.3g}")

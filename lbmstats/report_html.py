@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from lbmstats.results import Comparison, GroupResult
+from lbmstats.vocabulary import A_BETTER, B_BETTER
 
 FIGURE_FORMATS = ("pdf", "png", "svg")
 FRACTION = "data_fraction"
@@ -429,7 +430,7 @@ def _letters_table(comparison: Comparison) -> str:
 
 
 def _verdict(p: Any) -> str:
-    return {"a>b": f"{p.a} > {p.b}", "b>a": f"{p.b} > {p.a}"}.get(p.decision, f"{p.a} ~ {p.b}")
+    return {A_BETTER: f"{p.a} > {p.b}", B_BETTER: f"{p.b} > {p.a}"}.get(p.decision, f"{p.a} ~ {p.b}")
 
 
 def _num(v: Any, spec: str = ".4g") -> str:

@@ -107,6 +107,9 @@ def test_settings_object_and_keywords_give_the_same_comparison():
     assert {p.test for r in over.results if r.metric == "success" for p in r.pairs} == {"barnard"}
     with pytest.raises(TypeError):
         compare(df, bogus=1)
+    seen = []
+    shown = compare(df, CompareSettings(**kw), progress=lambda items: seen.append(len(items)) or items)
+    assert seen == [1] and shown.to_dict() == by_kw.to_dict() and shown.compare_settings.progress is None
 
 
 def test_settings_defaults_are_compares_defaults():

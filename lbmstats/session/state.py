@@ -27,7 +27,7 @@ import numpy as np
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.model import Entry, Plan
-from lbmstats.vocabulary import UNDECIDED, Decision
+from lbmstats.vocabulary import A_BETTER, B_BETTER, UNDECIDED, Decision
 
 
 @dataclass(frozen=True)
@@ -107,11 +107,11 @@ class PairState:
 
     @property
     def winner(self) -> str | None:
-        return {"a>b": self.a, "b>a": self.b}.get(self.outcome.decision)
+        return {A_BETTER: self.a, B_BETTER: self.b}.get(self.outcome.decision)
 
     @property
     def loser(self) -> str | None:
-        return {"a>b": self.b, "b>a": self.a}.get(self.outcome.decision)
+        return {A_BETTER: self.b, B_BETTER: self.a}.get(self.outcome.decision)
 
 
 @dataclass(frozen=True)
