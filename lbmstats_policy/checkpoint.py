@@ -96,6 +96,25 @@ def check_layout(path: Path, layout: int, objects_dim: int) -> None:
         )
 
 
+def check_task_version(path: Path, info: dict[str, Any]) -> None:
+    """ValueError (one line) for a checkpoint trained on demonstrations of another task-definition version.
+
+    Its demonstrations were recorded and filtered under other success rules (task version 1 let a
+    knocked-over mug count as placed), so it must be retrained. A checkpoint that records no version
+    (trained without lbmstats_sim installed) is accepted."""
+    recorded = info.get("task_version")
+    if recorded is None:
+        return
+    try:
+        from lbmstats_sim.tasks import TASK_VERSION
+    except ImportError:
+        return
+    if not isinstance(recorded, int) or recorded != TASK_VERSION:
+        raise ValueError(f"{path}: checkpoint trained on demonstrations of task version {recorded!r}; the sim "
+                         f"now scores task version {TASK_VERSION}: re-record the demonstrations with "
+                         "`lbmstats-sim demos` and retrain")
+
+
 def load_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
     """Read a checkpoint; ValueError (one line) if it is missing, foreign or of a newer version."""
     path = Path(path)
@@ -153,6 +172,7 @@ def load_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
     except (ValueError, TypeError, KeyError, IndexError, AttributeError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ValueError(f"{path}: malformed checkpoint: {first}") from None
+    check_task_version(path, info)
     model_state = {k[len("model.") :]: v for k, v in tensors.items() if k.startswith("model.")}
     return Checkpoint(
         config=cfg,

@@ -99,7 +99,14 @@ def train(
     lr: Annotated[float, typer.Option(min=0.0)] = 1e-3,
     warmup: Annotated[int, typer.Option(min=0)] = 100,
     seed: int = 0,
-    threads: Annotated[int, typer.Option(min=1)] = 2,
+    threads: Annotated[int, typer.Option(min=1, help="torch threads; 1 is fastest on a shared machine "
+                                          "(idle threads busy-wait); parallelise with processes")] = 1,
+    episodes: Annotated[Optional[int], typer.Option(
+        min=1, help="use only the first N episodes of each task (data-fraction studies; the checkpoint "
+                    "records the fraction)")] = None,
+    state_every: Annotated[int, typer.Option(
+        min=0, help="write a resumable training state (OUT.train-state) every N steps; a rerun with the "
+                    "same inputs continues from it (0: off)")] = 500,
     preset: Annotated[str, typer.Option(help="model size: small or paper")] = "small",
     objects: Annotated[bool, typer.Option("--objects/--no-objects", help="condition on privileged object state")] = True,
     cameras: Annotated[Optional[list[str]], typer.Option("--cameras", help="cameras to condition on (comma list)")] = None,
@@ -120,20 +127,21 @@ def train(
     try:
         _train(data, out, _split(tasks), init, steps, batch_size, lr, warmup, seed, threads, preset, objects,
                _split(cameras), _parse_size(image_size), language, inference_steps, low_motion_filter,
-               _parse_weights(weights), plot, save_every, min_snr_gamma, parametrization, normalizer)
+               _parse_weights(weights), plot, save_every, min_snr_gamma, parametrization, normalizer,
+               episodes, state_every)
     except (UserError, ValueError) as exc:
         _fail(str(exc))
 
 
 def _train(data, out, tasks, init, steps, batch_size, lr, warmup, seed, threads, preset, objects, cameras,
            image_size, language, inference_steps, low_motion_filter, weights, plot, save_every=0, min_snr_gamma=5.0,
-           parametrization="x0", normalizer=None) -> None:  # noqa: ANN001
+           parametrization="x0", normalizer=None, episodes=None, state_every=0) -> None:  # noqa: ANN001
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from .checkpoint import load_checkpoint, save_checkpoint
     from .config import PRESETS, PolicyConfig
     from .plot import loss_curve_png
-    from .train import NORMALIZER_MODES, TrainConfig
+    from .train import NORMALIZER_MODES, TrainConfig, state_path_for
     from .train import train as run_train
 
     if preset not in PRESETS:
@@ -142,7 +150,8 @@ def _train(data, out, tasks, init, steps, batch_size, lr, warmup, seed, threads,
         raise UserError(f"--normalizer must be one of {', '.join(NORMALIZER_MODES)}, got {normalizer!r}")
     if out.suffix != ".safetensors":
         raise UserError(f"{out}: the checkpoint name must end in .safetensors")
-    episodes = _read_demos(data)
+    all_episodes = _read_demos(data)
+    episodes, fractions = _first_episodes(all_episodes, episodes, tasks)
     init_ck = load_checkpoint(init) if init else None
     objects_dim = 0
     if objects:
@@ -176,10 +185,17 @@ def _train(data, out, tasks, init, steps, batch_size, lr, warmup, seed, threads,
         def snap(step: int, ck) -> None:  # noqa: ANN001
             save_checkpoint(ck, out.with_name(f"{out.stem}-step{step}.safetensors"))
 
+        state = state_path_for(out)
         res = run_train(episodes, cfg, tcfg, tasks=tasks or None, init=init_ck, progress=tick,
-                        snapshot_every=save_every, snapshot=snap)
+                        snapshot_every=save_every, snapshot=snap, state_path=state if state_every else None,
+                        state_every=state_every)
+    if fractions:
+        res.checkpoint.info["data_fraction"] = fractions
     save_checkpoint(res.checkpoint, out)
-    typer.echo(f"wrote {out} ({steps} steps, {res.seconds:.0f} s, {res.samples_per_s:.0f} samples/s, "
+    if state_every:
+        state.unlink(missing_ok=True)  # the checkpoint is on disk: the run is complete
+    resumed = f", resumed at step {res.resumed_from} from {state.name}" if res.resumed_from else ""
+    typer.echo(f"wrote {out} ({steps} steps{resumed}, {res.seconds:.0f} s, {res.samples_per_s:.0f} samples/s, "
                f"final loss {res.checkpoint.info['final_loss']:.4f})")
     # the checkpoint is safe on disk: a failing plot must not turn a finished run into a crash
     try:
@@ -189,6 +205,22 @@ def _train(data, out, tasks, init, steps, batch_size, lr, warmup, seed, threads,
                    err=True)
     else:
         typer.echo(f"loss curve {png}")
+
+
+def _first_episodes(episodes: list, n: int | None, tasks: list[str] | None) -> tuple[list, dict[str, float]]:
+    """The first `n` episodes of each task (file order) and each task's fraction n/available;
+    a task with fewer than `n` episodes is a UserError."""
+    if n is None:
+        return episodes, {}
+    by: dict[str, list] = {}
+    for e in episodes:
+        by.setdefault(e.task, []).append(e)
+    short = {t: len(v) for t, v in by.items() if len(v) < n and (not tasks or t in tasks)}
+    if short:
+        raise UserError(f"--episodes {n}: the data has fewer episodes of "
+                        + ", ".join(f"{t} ({k})" for t, k in sorted(short.items())))
+    keep = {id(e) for v in by.values() for e in v[:n]}
+    return [e for e in episodes if id(e) in keep], {t: n / len(v) for t, v in sorted(by.items())}
 
 
 @app.command("eval")
@@ -261,6 +293,9 @@ def _eval(ckpts, tasks, out, conditions, trials, seed, labels, executor, workers
         policies[name] = fac.with_instructions(instructions, text=text)
     df = run_campaign(tasks, policies, conditions, trials, seed, executor=executor, workers=workers,
                       out=None, image_size=next(iter(sizes)) if sizes else None, cameras=cameras)
+    fractions = {name: ck.info.get("data_fraction") or {} for name, ck in zip(names, loaded)}
+    if any(fractions.values()):  # the share of each task's demonstrations a policy was trained on
+        df["data_fraction"] = [float(fractions[p].get(t, float("nan"))) for p, t in zip(df["policy"], df["task"])]
     write_rollouts(df, out)
     ok = df[df["status"] == "ok"] if "status" in df else df
     summary = ok.groupby(["policy", "task", "condition"])["success"].agg(["mean", "size"]) if len(ok) else None

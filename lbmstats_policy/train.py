@@ -8,10 +8,16 @@ what the checkpoint stores (and what evaluation runs).
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import io
+import json
 import math
+import os
 import time
 from dataclasses import dataclass, field, replace
-from typing import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -37,7 +43,7 @@ class TrainConfig:
     ema_decay: float = 0.995
     grad_clip: float = 1.0
     seed: int = 0
-    threads: int = 2
+    threads: int = 1  # more busy-wait on a shared machine (7x slower under load, issue 13); use processes
     low_motion_filter: bool = True
     weights: dict[str, float] = field(default_factory=dict)
     min_snr_gamma: float = 5.0  # per-sample ε-loss weight min(SNR_k, γ)/SNR_k (Hang et al. 2023); 0 = off
@@ -70,6 +76,7 @@ class TrainResult:
     seconds: float
     samples_per_s: float
     raw_state: dict[str, torch.Tensor] = field(default_factory=dict)  # last (non-EMA) weights
+    resumed_from: int = 0  # the step a training-state file restored (0: a fresh run)
 
 
 def lr_at(step: int, cfg: TrainConfig) -> float:
@@ -140,11 +147,19 @@ def train(
     progress: Callable[[int, float], None] | None = None,
     snapshot_every: int = 0,
     snapshot: Callable[[int, Checkpoint], None] | None = None,
+    state_path: str | os.PathLike[str] | None = None,
+    state_every: int = 0,
 ) -> TrainResult:
     """Train (from scratch, or finetune from `init`) on the episodes of `tasks`; returns an EMA checkpoint.
 
     With `init`, the architecture comes from the checkpoint (only inference settings of `cfg`
     are honoured) and its normalisers/instructions are kept next to the new sources'.
+
+    Resuming: with `state_path` and `state_every` > 0 the full training state (weights, EMA,
+    optimiser, both random generators, losses) is written atomically there every `state_every`
+    steps; a run that finds a state file of the same run (same data, model and optimisation
+    settings; fingerprinted) continues from it and ends with the same weights as an uninterrupted
+    run. A state file of another run is a ValueError. The caller removes it once the checkpoint is saved.
     """
     torch.set_num_threads(tcfg.threads)
     torch.manual_seed(tcfg.seed)
@@ -173,9 +188,13 @@ def train(
         w_snr = torch.clamp(snr, max=tcfg.min_snr_gamma) / snr
 
     losses: list[float] = []
-    t0 = time.perf_counter()
+    start, elapsed0 = 0, 0.0
+    fingerprint = run_fingerprint(cfg, tcfg, by_source, init) if state_path is not None else ""
+    if state_path is not None and Path(state_path).exists():
+        start, elapsed0 = _load_state(Path(state_path), fingerprint, model, ema, opt, sampler, gen, losses)
+    t0 = time.perf_counter() - elapsed0
     model.train()
-    for step in range(tcfg.steps):
+    for step in range(start, tcfg.steps):
         for g in opt.param_groups:
             g["lr"] = lr_at(step, tcfg)
         batch = sampler.sample(tcfg.batch_size)
@@ -196,11 +215,14 @@ def train(
         if snapshot is not None and snapshot_every > 0 and (step + 1) % snapshot_every == 0 and step + 1 < tcfg.steps:
             snapshot(step + 1, _checkpoint(cfg, tcfg, ema, sources, by_source, init, lang_table, losses,
                                            time.perf_counter() - t0, step + 1, mode))
+        if state_path is not None and state_every > 0 and (step + 1) % state_every == 0 and step + 1 < tcfg.steps:
+            _save_state(Path(state_path), fingerprint, step + 1, time.perf_counter() - t0, model, ema, opt,
+                        sampler, gen, losses)
     seconds = time.perf_counter() - t0
 
     ckpt = _checkpoint(cfg, tcfg, ema, sources, by_source, init, lang_table, losses, seconds, tcfg.steps, mode)
     sps = tcfg.steps * tcfg.batch_size / seconds if seconds > 0 else float("nan")
-    return TrainResult(checkpoint=ckpt, losses=losses, seconds=seconds, samples_per_s=sps,
+    return TrainResult(checkpoint=ckpt, losses=losses, seconds=seconds, samples_per_s=sps, resumed_from=start,
                        raw_state={k: v.detach().clone() for k, v in model.state_dict().items()})
 
 
@@ -241,6 +263,75 @@ def _checkpoint(cfg: PolicyConfig, tcfg: TrainConfig, ema: EMA, sources: Sequenc
         lang_cache={**(init.lang_cache if init else {}), **lang_table},
         info=info,
     )
+
+
+STATE_FORMAT = "lbmstats-policy-train-state/1"
+
+
+def run_fingerprint(cfg: PolicyConfig, tcfg: TrainConfig, by_source: Mapping[str, Sequence[EpisodeLike]],
+                    init: Checkpoint | None) -> str:
+    """SHA-256 over what determines a training run's result: model and optimisation settings (not the
+    thread count), every episode's actions and seed, and the init checkpoint's weights."""
+    h = hashlib.sha256()
+    h.update(cfg.to_json().encode())
+    t = dataclasses.asdict(tcfg)
+    t.pop("threads")
+    h.update(json.dumps(t, sort_keys=True, default=str).encode())
+    for name in sorted(by_source):
+        h.update(name.encode())
+        for e in by_source[name]:
+            h.update(f"{e.seed}:{e.instruction}".encode())
+            h.update(np.ascontiguousarray(e.actions, dtype=np.float64).tobytes())
+    if init is not None:
+        for k in sorted(init.model_state):
+            h.update(k.encode())
+            h.update(init.model_state[k].detach().cpu().numpy().tobytes())
+    return h.hexdigest()
+
+
+def _save_state(path: Path, fingerprint: str, step: int, elapsed: float, model: torch.nn.Module, ema: EMA,
+                opt: torch.optim.Optimizer, sampler: BalancedSampler, gen: torch.Generator,
+                losses: Sequence[float]) -> None:
+    from lbmstats.atomic import atomic_write_bytes
+
+    buf = io.BytesIO()
+    torch.save({
+        "format": STATE_FORMAT, "fingerprint": fingerprint, "step": step, "elapsed": elapsed,
+        "model": model.state_dict(), "ema": ema.model.state_dict(), "ema_step": ema.step,
+        "opt": opt.state_dict(), "sampler_rng": sampler.rng.bit_generator.state,
+        "gen": gen.get_state(), "torch_rng": torch.get_rng_state(), "losses": list(losses),
+    }, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _load_state(path: Path, fingerprint: str, model: torch.nn.Module, ema: EMA, opt: torch.optim.Optimizer,
+                sampler: BalancedSampler, gen: torch.Generator, losses: list[float]) -> tuple[int, float]:
+    """Restore a state file written by _save_state into the live objects; (step, elapsed seconds)."""
+    try:
+        st: dict[str, Any] = torch.load(path, map_location="cpu", weights_only=False)
+        ok = isinstance(st, dict) and st.get("format") == STATE_FORMAT
+    except Exception as exc:  # noqa: BLE001 - any unreadable file gets the same one line
+        raise ValueError(f"{path}: not a training-state file ({type(exc).__name__}); delete it to start over") from None
+    if not ok:
+        raise ValueError(f"{path}: not a training-state file; delete it to start over")
+    if st["fingerprint"] != fingerprint:
+        raise ValueError(f"{path}: training state of a different run (other data, settings or init); "
+                         "delete it to start over, or write this run to another -o")
+    model.load_state_dict(st["model"])
+    ema.model.load_state_dict(st["ema"])
+    ema.step = int(st["ema_step"])
+    opt.load_state_dict(st["opt"])
+    sampler.rng.bit_generator.state = st["sampler_rng"]
+    gen.set_state(st["gen"])
+    torch.set_rng_state(st["torch_rng"])
+    losses.extend(float(x) for x in st["losses"])
+    return int(st["step"]), float(st["elapsed"])
+
+
+def state_path_for(out: str | os.PathLike[str]) -> Path:
+    """Where the CLI keeps the resumable training state of checkpoint `out`."""
+    out = Path(out)
+    return out.with_name(out.name + ".train-state")
 
 
 def _task_version() -> int | None:

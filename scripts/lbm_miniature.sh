@@ -1,78 +1,143 @@
 #!/usr/bin/env bash
-# The LBM paper's experiment in miniature, on two CPU cores:
-#   1. pretrain one DiT policy on several sim tasks ("LBM"; the target task is held out),
-#   2. finetune it on a few demonstrations of the target task,
-#   3. train a single-task policy from scratch on the same few demonstrations, for as many steps,
-#   4. evaluate all three (the pretrained one zero-shot) in one paired sim campaign: every policy
-#      gets the same trial seeds, hence the same initial conditions,
-#   5. judge them with `lbmstats compare` (Lai's paired sequential test, Bonferroni, CLD letters)
-#      and draw the violins.
+# The LBM paper's central experiment in miniature, on two CPU cores (docs/miniature.md):
+#   1. pretrain one DiT policy on many sim tasks ("LBM"); the target tasks, and the composite tasks
+#      that contain a target as a sub-task, are held out;
+#   2. for each target and each data fraction f in FRACTIONS (percent of TARGET_DEMOS), finetune the
+#      LBM on the first f% of the target's demonstrations, and train a single-task policy from
+#      scratch on the same demonstrations for the same number of steps;
+#   3. evaluate every policy of a target in one paired campaign (same trial seeds, so the same
+#      initial conditions, for every policy), TRIALS trials per condition;
+#   4. judge with `lbmstats compare --by domain,condition,data_fraction` (finetuned vs single-task at
+#      each fraction) and `lbmstats compare` over all policies of a target (across fractions), and
+#      `lbmstats report`; draw success and task completion against data fraction.
 #
 # Usage: scripts/lbm_miniature.sh [OUT_DIR]          (default lbm-miniature/)
-# Sizes come from the environment; the defaults are the run reported in docs/policy.md (~40 min on
-# an idle 2-core machine). Every step writes its output atomically and is skipped when the output
-# already exists, so an interrupted run continues where it stopped (delete OUT_DIR to start over).
+# Sizes come from the environment; the defaults are the run reported in docs/miniature.md.
+# Resumable: every step writes its output atomically and is skipped when the output exists, and
+# every training keeps a resumable state (CKPT.train-state), so an interrupted run continues where
+# it stopped, to the same result (delete OUT_DIR to start over). Trainings run JOBS at a time, one
+# torch thread each (busy-waiting threads make more than one per process slower on a shared machine).
 set -euo pipefail
 
 OUT=${1:-lbm-miniature}
-PRETRAIN_TASKS=${PRETRAIN_TASKS:-mug_on_plate,apple_on_plate,lemon_in_red_bin,carrot_in_blue_bin}
-TARGET=${TARGET:-mug_on_coaster}
-PRE_DEMOS=${PRE_DEMOS:-100}      # expert demonstrations per pretraining task
-PRE_STEPS=${PRE_STEPS:-8000}     # pretraining optimizer steps
-FT_DEMOS=${FT_DEMOS:-20}         # demonstrations of the target task (finetuning and single-task)
-FT_STEPS=${FT_STEPS:-2000}       # finetuning steps = single-task steps
-TRIALS=${TRIALS:-100}            # evaluation trials per policy
-SEED=${SEED:-0}                  # training seed and campaign seed
-THREADS=${THREADS:-2}            # torch threads for training
-TRAIN_ARGS=${TRAIN_ARGS:-}       # extra `lbmstats-policy train` options (e.g. --batch-size 16)
-NORMALIZER=${NORMALIZER:-station}  # pretraining normaliser: station (one over all tasks) or per-source;
-                                 # the finetune inherits it (docs/policy.md, "Normalisers")
+TARGETS=${TARGETS:-mug_on_coaster,carrot_in_blue_bin}
+# every task except the targets and the composites containing them (set_breakfast, sort_produce)
+PRETRAIN_TASKS=${PRETRAIN_TASKS:-apple_on_plate,mug_on_plate,lemon_in_red_bin,red_block_on_shelf,stack_red_on_blue,build_tower,handover_bar,tray_on_pad,ball_in_chest}
+PRE_DEMOS=${PRE_DEMOS:-60}        # expert demonstrations per pretraining task
+PRE_STEPS=${PRE_STEPS:-3000}      # pretraining optimizer steps
+TARGET_DEMOS=${TARGET_DEMOS:-100} # demonstrations recorded per target (100 %)
+FRACTIONS=${FRACTIONS:-10,25,50,100}  # percent of TARGET_DEMOS used for finetuning / single-task
+FT_STEPS=${FT_STEPS:-500}         # finetuning steps = single-task steps (the same budget)
+TRIALS=${TRIALS:-100}             # evaluation trials per policy and condition
+CONDITIONS=${CONDITIONS:-nominal,physical_shift}
+SEED=${SEED:-0}                   # training seed and campaign seed
+THREADS=${THREADS:-1}             # torch threads per training process
+JOBS=${JOBS:-2}                   # trainings / evaluation workers at a time
+BATCH=${BATCH:-32}
+TRAIN_ARGS=${TRAIN_ARGS:-}        # extra `lbmstats-policy train` options
+NORMALIZER=${NORMALIZER:-station} # one normaliser over all tasks; the finetunes inherit it
+ONLY=${ONLY:-}                    # "single": only record the target demos and train the single-task
+                                  # policies (they need no LBM; start them while pretraining data records)
 
 here=$(cd "$(dirname "$0")/.." && pwd)
 if ! command -v lbmstats-policy >/dev/null && [ -x "$here/.venv/bin/lbmstats-policy" ]; then
     PATH="$here/.venv/bin:$PATH"
 fi
+export OMP_NUM_THREADS=$THREADS MKL_NUM_THREADS=$THREADS OPENBLAS_NUM_THREADS=$THREADS
 mkdir -p "$OUT"
 
 step() { echo "== $*" >&2; }
 have() { if [ -e "$1" ]; then echo "   reusing $1" >&2; return 0; fi; return 1; }
+train() {  # train OUT_CKPT ARGS...: skip when the checkpoint exists; a rerun resumes its state file
+    local ck=$1; shift
+    have "$ck" && return 0
+    # shellcheck disable=SC2086  # TRAIN_ARGS is a list of options
+    lbmstats-policy train "$@" --seed "$SEED" --threads "$THREADS" --batch-size "$BATCH" $TRAIN_ARGS \
+        -o "$ck" > "$ck.log" 2>&1 || { echo "training $ck failed; see $ck.log" >&2; tail -3 "$ck.log" >&2; return 1; }
+    tail -2 "$ck.log" | head -1 >&2
+}
 
-# 1. demonstrations (scripted expert). Pretraining and target demos use different trial seeds from
-#    the evaluation campaign (which derives its seeds from SEED), so no evaluated initial condition
+# 1. demonstrations (scripted expert). Pretraining and target demos use trial seeds far from the
+#    evaluation campaign's (which derives its seeds from SEED), so no evaluated initial condition
 #    was demonstrated.
-data_args=()
+pre_data=()
 for task in ${PRETRAIN_TASKS//,/ }; do
     f="$OUT/demos_$task.parquet"
+    pre_data+=(--data "$f")
+    [ "$ONLY" = single ] && continue
     step "demonstrations: $task ($PRE_DEMOS)"
     have "$f" || lbmstats-sim demos --task "$task" --n "$PRE_DEMOS" --seed 100000 -o "$f"
-    data_args+=(--data "$f")
 done
-target_demos="$OUT/demos_${TARGET}_$FT_DEMOS.parquet"
-step "demonstrations: $TARGET ($FT_DEMOS)"
-have "$target_demos" || lbmstats-sim demos --task "$TARGET" --n "$FT_DEMOS" --seed 200000 -o "$target_demos"
+for target in ${TARGETS//,/ }; do
+    f="$OUT/demos_${target}_$TARGET_DEMOS.parquet"
+    step "demonstrations: $target ($TARGET_DEMOS)"
+    have "$f" || lbmstats-sim demos --task "$target" --n "$TARGET_DEMOS" --seed 200000 -o "$f"
+done
 
-# 2.-3. training (each writes a checkpoint and a loss-curve PNG next to it)
-step "pretrain on $PRETRAIN_TASKS ($PRE_STEPS steps)"
-# shellcheck disable=SC2086  # TRAIN_ARGS is a list of options
-have "$OUT/lbm.safetensors" || lbmstats-policy train "${data_args[@]}" --steps "$PRE_STEPS" --seed "$SEED" \
-    --threads "$THREADS" --normalizer "$NORMALIZER" $TRAIN_ARGS -o "$OUT/lbm.safetensors"
-step "finetune on $TARGET ($FT_STEPS steps)"
-# shellcheck disable=SC2086
-have "$OUT/lbm_finetuned.safetensors" || lbmstats-policy train --data "$target_demos" --init "$OUT/lbm.safetensors" \
-    --steps "$FT_STEPS" --seed "$SEED" --threads "$THREADS" $TRAIN_ARGS -o "$OUT/lbm_finetuned.safetensors"
-step "single-task from scratch on $TARGET ($FT_STEPS steps)"
-# shellcheck disable=SC2086
-have "$OUT/single_task.safetensors" || lbmstats-policy train --data "$target_demos" --steps "$FT_STEPS" \
-    --seed "$SEED" --threads "$THREADS" $TRAIN_ARGS -o "$OUT/single_task.safetensors"
+episodes() { echo $(( ($1 * TARGET_DEMOS + 99) / 100 )); }  # demos of a fraction, rounded up
 
-# 4. one paired campaign of all three policies
-step "evaluate ($TRIALS paired trials per policy)"
-have "$OUT/rollouts.parquet" || lbmstats-policy eval "$OUT/lbm.safetensors" "$OUT/lbm_finetuned.safetensors" \
-    "$OUT/single_task.safetensors" --label lbm_zeroshot,lbm_finetuned,single_task --tasks "$TARGET" \
-    --trials "$TRIALS" --seed "$SEED" -o "$OUT/rollouts.parquet"
+# 2. pretraining, and (it does not need the LBM) the single-task trainings, side by side
+single_jobs() {
+    for target in ${TARGETS//,/ }; do
+        for pct in ${FRACTIONS//,/ }; do
+            train "$OUT/$target/single_task_$pct.safetensors" --data "$OUT/demos_${target}_$TARGET_DEMOS.parquet" \
+                --episodes "$(episodes "$pct")" --steps "$FT_STEPS" --normalizer "$NORMALIZER"
+        done
+    done
+}
+for target in ${TARGETS//,/ }; do mkdir -p "$OUT/$target"; done
+if [ "$ONLY" = single ]; then single_jobs; exit 0; fi
+step "pretrain on $PRETRAIN_TASKS ($PRE_STEPS steps), and the single-task policies ($FT_STEPS steps each)"
+train "$OUT/lbm.safetensors" "${pre_data[@]}" --steps "$PRE_STEPS" --normalizer "$NORMALIZER" &
+pre_pid=$!
+if [ "$JOBS" -gt 1 ]; then single_jobs; fi
+wait "$pre_pid"
+if [ "$JOBS" -le 1 ]; then single_jobs; fi
 
-# 5. statistics
-step "compare"
-lbmstats compare "$OUT/rollouts.parquet" --format json -o "$OUT/compare.json"
-lbmstats compare "$OUT/rollouts.parquet" --plot "$OUT/violins.html"
-echo "results: $OUT/compare.json, violins: $OUT/violins.html" >&2
+# 3. finetuning, JOBS at a time
+step "finetune on each target and fraction ($FT_STEPS steps each)"
+pids=()
+for target in ${TARGETS//,/ }; do
+    for pct in ${FRACTIONS//,/ }; do
+        train "$OUT/$target/finetuned_$pct.safetensors" --data "$OUT/demos_${target}_$TARGET_DEMOS.parquet" \
+            --episodes "$(episodes "$pct")" --steps "$FT_STEPS" --init "$OUT/lbm.safetensors" &
+        pids+=($!)
+        if [ "${#pids[@]}" -ge "$JOBS" ]; then wait "${pids[0]}"; pids=("${pids[@]:1}"); fi
+    done
+done
+for p in "${pids[@]}"; do wait "$p"; done
+
+# 4. one paired campaign per target: every policy of the target on the same trials
+tables=()
+for target in ${TARGETS//,/ }; do
+    ckpts=(); labels=()
+    for kind in finetuned single_task; do
+        for pct in ${FRACTIONS//,/ }; do
+            ckpts+=("$OUT/$target/${kind}_$pct.safetensors"); labels+=("${kind}_$pct")
+        done
+    done
+    step "evaluate $target (${#ckpts[@]} policies x $TRIALS trials x $CONDITIONS)"
+    t="$OUT/$target/rollouts.parquet"
+    have "$t" || lbmstats-policy eval "${ckpts[@]}" --label "$(IFS=,; echo "${labels[*]}")" --tasks "$target" \
+        --conditions "$CONDITIONS" --trials "$TRIALS" --seed "$SEED" --workers "$JOBS" -o "$t"
+    tables+=("$t")
+done
+
+# 5. statistics: one table of every target's campaign (pairs never cross tasks)
+step "compare and report"
+python - "$OUT/rollouts.parquet" "${tables[@]}" <<'EOF'
+import sys
+
+import pandas as pd
+
+from lbmstats.schema import read_rollouts, write_rollouts
+
+write_rollouts(pd.concat([read_rollouts(p) for p in sys.argv[2:]], ignore_index=True), sys.argv[1])
+EOF
+lbmstats compare "$OUT/rollouts.parquet" --by domain,condition,data_fraction --format json -o "$OUT/compare_by_fraction.json"
+lbmstats compare "$OUT/rollouts.parquet" --by domain,condition,data_fraction -o "$OUT/compare_by_fraction.txt"
+lbmstats compare "$OUT/rollouts.parquet" --by domain,condition --format json -o "$OUT/compare_all.json"
+lbmstats compare "$OUT/rollouts.parquet" --by domain,condition -o "$OUT/compare_all.txt"
+lbmstats report "$OUT/rollouts.parquet" --by domain,condition,data_fraction -o "$OUT/report.html"
+python "$here/scripts/miniature_figures.py" "$OUT"
+echo "results: $OUT/compare_by_fraction.txt, $OUT/compare_all.txt, $OUT/report.html, $OUT/figures/" >&2

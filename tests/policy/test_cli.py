@@ -158,3 +158,23 @@ def test_old_layout_demos_and_checkpoints_are_refused_in_one_line(tmp_path, demo
     # a proprio-only policy reads nothing that changed between layouts 1 and 2: it stays loadable
     ck = load_checkpoint(tmp_path / "ck--no-objects.safetensors")
     assert ck.config.objects_dim == 0 and np.isfinite(ck.normalizers["reach_0"].state.lo).all()
+
+
+def test_train_episodes_subset_records_the_data_fraction_and_resumes(tmp_path, demos) -> None:
+    out = tmp_path / "m.safetensors"
+    base = ["train", "--data", str(demos), "-o", str(out), "--steps", "4", "--batch-size", "8",
+            "--no-low-motion-filter", "--no-language"]
+    err = _one_line_error(runner.invoke(app, [*base, "--episodes", "4"]))
+    assert "--episodes 4" in err and "reach_0 (3)" in err and "reach_1 (3)" in err
+    # a stale state file of another run is refused in one line, and nothing is written
+    state = out.with_name(out.name + ".train-state")
+    state.write_bytes(b"junk")
+    err = _one_line_error(runner.invoke(app, [*base, "--episodes", "2", "--state-every", "2"]))
+    assert "train-state" in err and "delete it" in err and not out.exists()
+    state.unlink()
+    res = runner.invoke(app, [*base, "--episodes", "2", "--state-every", "2"])
+    assert res.exit_code == 0, res.output
+    ck = load_checkpoint(out)
+    assert ck.info["episodes"] == {"reach_0": 2, "reach_1": 2}
+    assert ck.info["data_fraction"] == {"reach_0": 2 / 3, "reach_1": 2 / 3}
+    assert not state.exists()  # removed once the checkpoint is on disk

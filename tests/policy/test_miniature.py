@@ -1,5 +1,6 @@
-"""scripts/lbm_miniature.sh end to end at toy sizes: demos -> pretrain -> finetune / single-task ->
-one paired campaign of three checkpoints -> `lbmstats compare` JSON and violins (slow: ~1 min)."""
+"""scripts/lbm_miniature.sh end to end at toy sizes: demos -> pretrain ->
+finetune / single-task at two data fractions -> one paired campaign (nominal and physical shift) ->
+`lbmstats compare --by ...,data_fraction`, report and figures (slow: a few minutes)."""
 
 from __future__ import annotations
 
@@ -23,26 +24,39 @@ def test_miniature_experiment_script_runs_and_is_paired(tmp_path) -> None:
 
     if shutil.which("bash") is None:
         pytest.skip("needs bash")
-    env = {**os.environ, "PRE_DEMOS": "2", "PRE_STEPS": "4", "FT_DEMOS": "2", "FT_STEPS": "3", "TRIALS": "2",
-           "THREADS": "1", "TRAIN_ARGS": "--batch-size 8",
+    env = {**os.environ, "PRETRAIN_TASKS": "mug_on_plate,apple_on_plate", "TARGETS": "mug_on_coaster",
+           "PRE_DEMOS": "2", "PRE_STEPS": "4", "TARGET_DEMOS": "4", "FRACTIONS": "50,100", "FT_STEPS": "3",
+           "TRIALS": "2", "JOBS": "2", "BATCH": "8",
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     out = tmp_path / "run"
     r = subprocess.run(["bash", str(ROOT / "scripts" / "lbm_miniature.sh"), str(out)], env=env,
                        capture_output=True, text=True, timeout=850)
     assert r.returncode == 0, r.stderr[-3000:]
     df = read_rollouts(out / "rollouts.parquet")
-    assert sorted(df["policy"].unique()) == ["lbm_finetuned", "lbm_zeroshot", "single_task"]
-    seeds = df.pivot_table(index="trial", columns="policy", values="seed", aggfunc="first")
-    assert len(seeds) == 2 and (seeds.nunique(axis=1) == 1).all()  # same initial condition for every policy
-    result = json.loads((out / "compare.json").read_text())
-    assert "lbm_finetuned" in json.dumps(result)
-    assert (out / "violins.html").stat().st_size > 0
+    assert sorted(df["policy"].unique()) == ["finetuned_100", "finetuned_50", "single_task_100", "single_task_50"]
+    assert sorted(df["condition"].unique()) == ["nominal", "physical_shift"]
+    # each policy records the share of the target's demonstrations it was trained on
+    frac = df.groupby("policy")["data_fraction"].unique()
+    assert frac.map(lambda v: v.tolist()).to_dict() == {"finetuned_100": [1.0], "finetuned_50": [0.5],
+                                                        "single_task_100": [1.0], "single_task_50": [0.5]}
+    seeds = df.pivot_table(index=["condition", "trial"], columns="policy", values="seed", aggfunc="first")
+    assert len(seeds) == 4 and (seeds.nunique(axis=1) == 1).all()  # same initial condition for every policy
+    by_fraction = json.loads((out / "compare_by_fraction.json").read_text())
+    assert by_fraction["group_by"] == ["domain", "condition", "data_fraction"]
+    assert "finetuned_50" in json.dumps(by_fraction) and "single_task_100" in json.dumps(by_fraction)
+    assert (out / "report.html").stat().st_size > 0
+    for name in ("success_vs_fraction.png", "completion_vs_fraction.png", "summary.md", "summary.json"):
+        assert (out / "figures" / name).stat().st_size > 0
     from lbmstats_policy.checkpoint import load_checkpoint
 
-    ft = load_checkpoint(out / "lbm_finetuned.safetensors")
-    assert ft.info["init"] == ["apple_on_plate", "carrot_in_blue_bin", "lemon_in_red_bin", "mug_on_plate"]
-    assert ft.info["tasks"] == ["mug_on_coaster"]
+    ft = load_checkpoint(out / "mug_on_coaster" / "finetuned_50.safetensors")
+    assert ft.info["init"] == ["apple_on_plate", "mug_on_plate"]
+    assert ft.info["tasks"] == ["mug_on_coaster"] and ft.info["episodes"] == {"mug_on_coaster": 2}
+    assert ft.info["data_fraction"] == {"mug_on_coaster": 0.5}
     assert ft.info["normalizer"] == "station"  # the script pretrains station-wide; the finetune inherits it
+    st = load_checkpoint(out / "mug_on_coaster" / "single_task_50.safetensors")
+    assert st.info["init"] == [] and st.info["steps"] == ft.info["steps"] == 3  # the same budget
+    assert not list(out.rglob("*.train-state"))  # finished runs leave no training state behind
     # a second run reuses every output (resumable) and still succeeds
     r2 = subprocess.run(["bash", str(ROOT / "scripts" / "lbm_miniature.sh"), str(out)], env=env,
                         capture_output=True, text=True, timeout=300)
