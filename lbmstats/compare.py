@@ -21,6 +21,7 @@ import pandas as pd
 from lbmstats.cld import compact_letters
 from lbmstats.dependence import group_dependence, pair_dependences
 from lbmstats.errors import UserError
+from lbmstats.multiplicity import bonferroni_pair_level
 from lbmstats.pairtests import CORRECTIONS, adjust, barnard_p, mcnemar_p, welch_p
 from lbmstats.posteriors import (
     DEFAULT_TC_PRIOR,
@@ -311,7 +312,6 @@ def _compare_group(metric: str, group: dict[str, Any], arms: list[_Arm], support
                    alpha: float, test: str, correction: str, mode: str, null: str, level: float, seed: int,
                    tc_prior: float, n_draws: int, n_max: int | None) -> GroupResult:
     k = len(arms)
-    m = k * (k - 1) // 2
     summaries: dict[str, dict[str, Any]] = {}
     for a in arms:
         if metric == "success":
@@ -353,7 +353,7 @@ def _compare_group(metric: str, group: dict[str, Any], arms: list[_Arm], support
             reject, p_adj = shaffer_adjust(raw_p, alpha, k, list(combinations(range(k), 2)))
         else:
             reject, p_adj = adjust(raw_p, alpha, correction)
-        level_per_pair = alpha / m if correction == "bonferroni" else alpha
+        level_per_pair = bonferroni_pair_level(alpha, k) if correction == "bonferroni" else alpha
         for d, rej, pa in zip(pending, reject, p_adj):
             decision = "undecided" if not rej or d["diff"] == 0 else ("a>b" if d["diff"] > 0 else "b>a")
             pairs.append(PairResult(d["a"], d["b"], d["test"], level_per_pair, decision, d["n_pairs"],

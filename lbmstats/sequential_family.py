@@ -59,6 +59,8 @@ from typing import Callable, Final, Sequence
 
 import numpy as np
 
+from lbmstats.multiplicity import bonferroni_level
+
 __all__ = [
     "FAMILY_CORRECTIONS",
     "FamilyPairOutcome",
@@ -116,8 +118,8 @@ class Ladder:
         """A one-level (Bonferroni) ladder from a boundary frozen elsewhere (a session plan)."""
         b = np.asarray(boundary, dtype=np.int64)[None, :].copy()
         b.setflags(write=False)
-        return cls(b.shape[1], float(alpha), int(m), mode, null, "bonferroni", (float(alpha) / m,), b,
-                   (float(type_one_error),), (False,))
+        return cls(b.shape[1], float(alpha), int(m), mode, null, "bonferroni",
+                   (bonferroni_level(float(alpha), m),), b, (float(type_one_error),), (False,))
 
     def index_of_divisor(self, j: int) -> int:
         """Row of the level alpha/j (j = number of pairs sharing alpha); bonferroni: always 0."""
@@ -158,7 +160,7 @@ def ladder(n_max: int, alpha: float, m: int, correction: str = "holm", mode: str
     levels, rows, errors, adjusted = [], [], [], []
     prev: np.ndarray | None = None
     for j in divisors:
-        level = alpha / j
+        level = bonferroni_level(alpha, j)
         cal = calibrate(int(n_max), level, mode, null)
         calibrated = np.asarray(cal.boundary, dtype=np.int64)
         cand = calibrated if prev is None else _union(prev, calibrated)
@@ -532,7 +534,7 @@ def shaffer_adjust(p_values: Sequence[float], alpha: float, k: int,
         t = shaffer_bound(k, pairs, decided)
         running = max(running, min(1.0, t * p[idx]))
         adj[idx] = running
-        if not stopped and p[idx] <= alpha / t:
+        if not stopped and p[idx] <= bonferroni_level(alpha, t):
             reject[idx] = True
         else:
             stopped = True

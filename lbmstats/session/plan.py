@@ -22,6 +22,7 @@ from typing import Any, Sequence
 import numpy as np
 import yaml
 
+from lbmstats.multiplicity import bonferroni_pair_level
 from lbmstats.session import integrity
 from lbmstats.session.errors import SessionError
 from lbmstats.session.integrity import CODE_DIGITS, CODE_LETTERS, all_codes, draw_codes_and_orders  # noqa: F401
@@ -96,8 +97,9 @@ def load_initial_conditions(path: str | os.PathLike, n_bundles: int) -> list[str
 
 
 def bonferroni_alpha(alpha: float, k: int) -> float:
-    """Per-pair level: the family-wise alpha split over the k(k-1)/2 pairs."""
-    return alpha / (k * (k - 1) / 2)
+    """Per-pair level: the family-wise alpha split over the k(k-1)/2 pairs
+    (:func:`lbmstats.multiplicity.bonferroni_pair_level`)."""
+    return bonferroni_pair_level(alpha, k)
 
 
 def make_plan(path: str | os.PathLike, policies: Sequence[str], task: str, n_bundles: int,

@@ -20,8 +20,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from lbmstats.multiplicity import bonferroni_pair_level
 from lbmstats.session.errors import SessionError
-from lbmstats.session.plan import bonferroni_alpha
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ def pair_power(p_a: float, p_b: float, n_max: int, k: int = 2, alpha: float = 0.
     _check(p_a, p_b, k, alpha)
     if n_max < 1:
         raise SessionError(f"--n-max must be a positive integer (got {n_max})")
-    a_pair = bonferroni_alpha(alpha, k)
+    a_pair = bonferroni_pair_level(alpha, k)
     test = LaiTest(int(n_max), alpha=a_pair, mode=mode)
     oc = test.operating_characteristics(p_a, p_b)
     return PowerResult(p_a=float(p_a), p_b=float(p_b), n_max=int(n_max), k=int(k), alpha=float(alpha),
