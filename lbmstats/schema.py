@@ -22,12 +22,12 @@ import pyarrow.parquet as pq
 
 from lbmstats.atomic import atomic_write  # noqa: F401  (re-exported: lbmstats.schema.atomic_write)
 from lbmstats.errors import RolloutTableError
+from lbmstats.statuses import STATUSES, describe_statuses
 
 
 class RolloutTableWarning(UserWarning):
     """A table that is valid but looks mis-scored (the CLI prints it as one line)."""
 
-STATUSES = ("ok", "infra_failure", "invalid")
 INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
 FLOAT_EXACT_MAX = float(2**53)  # beyond, distinct integers read as decimals round to the same float
 MAX_MILESTONES = 1000  # a task-completion support of k/M, M <= 1000 (docs/schema.md)
@@ -54,7 +54,7 @@ COLUMNS: tuple[Column, ...] = (
     Column("task_completion", pa.float64(), meaning="fraction of milestones reached, in [0, 1]"),
     Column("n_milestones", pa.int32(), meaning="milestones of the task (TC support k/M)"),
     Column("milestones", pa.list_(pa.bool_()), meaning="per-milestone outcome"),
-    Column("status", pa.string(), default="ok", meaning="ok, infra_failure or invalid"),
+    Column("status", pa.string(), default="ok", meaning=describe_statuses()),
     Column("duration_s", pa.float64(), meaning="rollout duration in seconds"),
     Column("time_to_success_s", pa.float64(), meaning="time until success, seconds"),
     Column("station", pa.string(), meaning="robot station or sim host"),

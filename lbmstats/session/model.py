@@ -11,7 +11,7 @@ from itertools import combinations
 
 import numpy as np
 
-STATUSES = ("ok", "infra_failure", "invalid")
+from lbmstats.statuses import STATUSES  # noqa: F401  (re-exported: the session's statuses)
 
 
 @dataclass(frozen=True)

@@ -31,8 +31,9 @@ import numpy as np
 
 from lbmstats.session import integrity
 from lbmstats.session.errors import SessionError
-from lbmstats.session.model import STATUSES, Entry, Plan
+from lbmstats.session.model import Entry, Plan
 from lbmstats.session.state import SessionState, compute_state
+from lbmstats.statuses import STATUSES
 
 SCHEMA_VERSION = 2
 APPLICATION_ID = 0x4C424D53  # "LBMS": marks the SQLite file as an lbmstats session
@@ -40,7 +41,9 @@ FORMAT_NAME = "lbmstats-session"
 BUSY_TIMEOUT_S = 30.0
 PLAN_TABLES = ("meta", "plan", "codes", "bundles", "schedule")
 
-_SCHEMA = """
+# the SQL list of the rollout statuses, from their one home: "'ok', 'infra_failure', 'invalid'"
+_SQL_STATUSES = ", ".join(f"'{s}'" for s in STATUSES)
+_SCHEMA = f"""
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE plan (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE codes (code TEXT PRIMARY KEY);
@@ -53,7 +56,7 @@ CREATE TABLE entries (
     kind TEXT NOT NULL CHECK (kind IN ('outcome', 'undo', 'unblind')),
     bundle INTEGER REFERENCES bundles(bundle),
     code TEXT REFERENCES codes(code),
-    status TEXT CHECK (status IN ('ok', 'infra_failure', 'invalid')),
+    status TEXT CHECK (status IN ({_SQL_STATUSES})),
     success INTEGER CHECK (success IN (0, 1)),
     milestones TEXT,
     target INTEGER REFERENCES entries(id),

@@ -184,3 +184,24 @@ def test_write_lock_held_elsewhere_is_a_clear_error(tmp_path, monkeypatch):
         other.close()
     store.record(1, store.plan.codes[0], success=True)  # works once the lock is released
     assert _count(p) == 1
+
+
+def test_status_check_comes_from_the_one_list_and_reads_as_in_older_files(tmp_path):
+    """The log's CHECK is built from lbmstats.statuses.STATUSES; the SQL it gives is the text that
+    session files written before it was derived hold, so old and new files have the same schema."""
+    from lbmstats import schema
+    from lbmstats.session import model
+    from lbmstats.statuses import STATUSES
+
+    assert schema.STATUSES is STATUSES and model.STATUSES is STATUSES
+    p = tmp_path / "s.lbms"
+    store = make_session(p, n_max=4)
+    sql = store.con.execute("SELECT sql FROM sqlite_master WHERE name = 'entries'").fetchone()[0]
+    assert "status TEXT CHECK (status IN ('ok', 'infra_failure', 'invalid'))" in sql  # as written before
+    for bundle, status in enumerate(STATUSES, start=1):  # every status passes the CHECK
+        store.record(bundle, store.plan.schedule[bundle - 1][0], status=status,
+                     success=True if status == "ok" else None)
+    with pytest.raises(SessionError, match="unknown status 'broken'"):
+        store.record(4, store.plan.schedule[3][0], status="broken")
+    store.close()
+    assert [e.status for e in SessionStore(p).state().active] == list(STATUSES)
