@@ -75,21 +75,42 @@ def check_output_path(path: str | os.PathLike, what: str = "output") -> Path:
     return target
 
 
+def usual_file_mode() -> int:
+    """The permissions a new file gets from open(): 0666 minus the process umask."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def temp_file_beside(target: Path, mode: int | None = None) -> tuple[int, str]:
+    """Create a temp file in `target`'s folder, to be renamed or linked over `target`; (fd, path).
+
+    The name is hidden and marked: ``.<target name>.<random>.tmp``. Its permissions are `mode`,
+    by default the usual ones (:func:`usual_file_mode`; mkstemp alone gives 0600). The folder must
+    exist. Removing the file on failure after this returns is the caller's job; an OSError here
+    leaves nothing behind."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        os.fchmod(fd, usual_file_mode() if mode is None else mode)
+    except BaseException:
+        os.close(fd)
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return fd, tmp
+
+
 def _prepare(path: str | os.PathLike, what: str) -> tuple[Path, int, str]:
     """Create the folder and a temp file next to the target; (target, fd, temp path)."""
     target = check_output_path(path, what)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        fd, tmp = temp_file_beside(target)
     except OSError as e:
         raise OutputError(f"{what} {path}: cannot write ({_reason(e)})") from None
     return target, fd, tmp
 
 
 def _fill(fd: int, tmp: str, write: Writer, mode: str) -> None:
-    umask = os.umask(0)
-    os.umask(umask)
-    os.fchmod(fd, 0o666 & ~umask)
     with os.fdopen(fd, mode) as f:
         write(f)
         f.flush()

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from lbmstats.atomic import temp_file_beside
 from lbmstats.session import integrity
 from lbmstats.session.errors import SessionError
 
@@ -55,9 +55,8 @@ def write_new_file(path: Path, data: bytes, mode: int) -> None:
     SessionError; a reader never sees a partial file. Where the file system has no hard links the
     fallback is check-then-rename (the race is then only narrowed, not closed).
     """
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = temp_file_beside(path, mode)
     try:
-        os.fchmod(fd, mode)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

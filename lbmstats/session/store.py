@@ -22,13 +22,13 @@ import math
 import os
 import re
 import sqlite3
-import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
+from lbmstats.atomic import temp_file_beside
 from lbmstats.session import integrity
 from lbmstats.session.errors import SessionError
 from lbmstats.session.model import Entry, Plan
@@ -132,12 +132,10 @@ def create_session(path: str | os.PathLike, plan: dict[str, Any], codes: Sequenc
         raise SessionError(f"{path}: already exists; choose another name (a session file is never "
                            "overwritten)")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    # the usual permissions (mkstemp alone makes 0600): other operators' accounts must write
+    fd, tmp = temp_file_beside(path)
     os.close(fd)
     tmp_path = Path(tmp)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; other operators' accounts must write
     try:
         con = sqlite3.connect(tmp_path, isolation_level=None)
         try:

@@ -205,3 +205,17 @@ def test_status_check_comes_from_the_one_list_and_reads_as_in_older_files(tmp_pa
         store.record(4, store.plan.schedule[3][0], status="broken")
     store.close()
     assert [e.status for e in SessionStore(p).state().active] == list(STATUSES)
+
+
+def test_session_file_gets_the_usual_permissions_and_leaves_no_temp(tmp_path):
+    """Other operators' accounts must be able to record: the file is 0666 minus the umask
+    (lbmstats.atomic.temp_file_beside), not mkstemp's 0600."""
+    import os
+
+    old = os.umask(0o002)
+    try:
+        make_session(tmp_path / "s.lbms", n_max=3).close()
+    finally:
+        os.umask(old)
+    assert (tmp_path / "s.lbms").stat().st_mode & 0o777 == 0o664
+    assert not [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
