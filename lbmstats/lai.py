@@ -72,7 +72,6 @@ from __future__ import annotations
 
 import functools
 import math
-import numbers
 import sys
 from dataclasses import dataclass
 from typing import Any, Final
@@ -82,6 +81,7 @@ from scipy import stats
 from scipy.special import xlogy
 
 from lbmstats import calibration_cache
+from lbmstats.validation import as_bool, as_bool_array, as_int, as_number_in, as_probability
 
 __all__ = [
     "DECISIONS",
@@ -890,47 +890,19 @@ def lai_boundary(n_max: int, alpha: float = 0.05, mode: str = "strict",
 # --------------------------------------------------------------------------------------------------
 def _check_params(n_max: Any, alpha: Any, mode: Any,
                   null: Any = "independent") -> tuple[int, float, str, str]:
-    if isinstance(n_max, bool) or not isinstance(n_max, numbers.Integral) or n_max < 1:
-        raise ValueError(f"n_max must be an integer >= 1, got {n_max!r}")
-    if isinstance(alpha, bool) or not isinstance(alpha, numbers.Real) or not 0 < alpha < 1:
-        raise ValueError(f"alpha must be a number with 0 < alpha < 1, got {alpha!r}")
+    n = as_int(n_max, "n_max", minimum=1)
+    a = as_number_in(alpha, "alpha", 0.0, 1.0, closed=False, must="a number with 0 < alpha < 1")
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if null not in NULLS:
         raise ValueError(f"null must be one of {NULLS}, got {null!r}")
-    return int(n_max), float(alpha), str(mode), str(null)
+    return n, a, str(mode), str(null)
 
 
-def _check_prob(p: Any, name: str) -> float:
-    if isinstance(p, bool) or not isinstance(p, numbers.Real) or not 0 <= p <= 1:
-        raise ValueError(f"{name} must be a probability in [0, 1], got {p!r}")
-    return float(p)
-
-
-def _as_bool(x: Any, name: str) -> bool:
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, numbers.Real) and x in (0, 1):
-        return bool(x)
-    raise ValueError(f"{name} = {x!r} is not boolean-like (expected 0/1 or True/False)")
-
-
-def _as_bool_array(x: Any, name: str) -> np.ndarray:
-    arr = np.asarray(x)
-    if arr.ndim != 1:
-        raise ValueError(f"{name} must be a 1-D sequence of 0/1 outcomes, got shape {arr.shape}")
-    if arr.dtype == np.bool_:
-        return arr
-    if arr.dtype.kind in "iuf":
-        bad = (arr != 0) & (arr != 1)
-        if bad.any():
-            j = int(np.argmax(bad))
-            raise ValueError(
-                f"{name}[{j}] = {arr[j].item()!r} is not boolean-like (expected 0/1 or True/False)")
-        return arr == 1
-    if arr.dtype.kind == "O":
-        return np.array([_as_bool(v, f"{name}[{j}]") for j, v in enumerate(arr)], dtype=bool)
-    raise ValueError(f"{name} has dtype {arr.dtype}; expected 0/1 or True/False outcomes")
+# the shared checks (lbmstats.validation), under the names this module uses
+_check_prob = as_probability
+_as_bool = as_bool
+_as_bool_array = as_bool_array
 
 
 # --------------------------------------------------------------------------------------------------

@@ -33,37 +33,25 @@ from typing import Any
 import numpy as np
 from scipy import optimize, special, stats
 
+from lbmstats.validation import as_int, as_level
+
 __all__ = ["BetaPosterior", "DEFAULT_TC_PRIOR", "DirichletMeanPosterior", "TC_PRIORS", "dirichlet_mean_intervals",
            "snap_to_support", "tc_prior_concentration", "tc_support"]
 
 _INTERVAL_KINDS = ("equal-tailed", "hdi")
 
 
-def _check_level(level: float) -> float:
-    try:
-        lv = float(level)
-    except (TypeError, ValueError):
-        raise ValueError(f"interval level must be a number in (0, 1), got {level!r}") from None
-    if not 0.0 < lv < 1.0:
-        raise ValueError(f"interval level must be in (0, 1), got {level!r}")
-    return lv
+# the shared checks (lbmstats.validation), under the names this module uses
+_check_level = as_level
 
 
 def _check_seed(seed: Any) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    return int(seed)
+    return as_int(seed, "seed")
 
 
 def _check_count(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        # accept integral floats such as 3.0 (e.g. from a pandas sum) but nothing fractional
-        if isinstance(value, (float, np.floating)) and math.isfinite(value) and value == int(value):
-            return int(value)
-        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-    if value < 0:
-        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-    return int(value)
+    # integral floats such as 3.0 (e.g. from a pandas sum) are counts too, fractional ones are not
+    return as_int(value, name, whole_floats=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -284,16 +272,7 @@ def _milestone_counts(n_milestones: int | Iterable[int]) -> list[int]:
     ms = [n_milestones] if np.ndim(n_milestones) == 0 else list(np.ravel(n_milestones))
     if not ms:
         raise ValueError("n_milestones is empty; give at least one milestone count")
-    out = []
-    for m in ms:
-        if isinstance(m, bool) or not isinstance(m, (int, np.integer)):
-            if isinstance(m, (float, np.floating)) and math.isfinite(m) and m == int(m):
-                m = int(m)
-            else:
-                raise ValueError(f"n_milestones must be positive integers, got {m!r}")
-        if m < 1:
-            raise ValueError(f"n_milestones must be positive integers, got {m!r}")
-        out.append(int(m))
+    out = [as_int(m, "n_milestones", minimum=1, whole_floats=True, must="positive integers") for m in ms]
     return out
 
 

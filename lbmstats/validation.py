@@ -1,0 +1,109 @@
+"""Checks of the core's numeric arguments, written once (lbmstats.lai, lbmstats.posteriors).
+
+Each check returns the value in its plain Python (or numpy bool) form, or raises ValueError with
+one line naming the argument and repeating the bad value: ``<name> must be <what>, got <value>``.
+Booleans are never numbers here (True is not a count of 1); numpy integers and floats are.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+import numpy as np
+
+__all__ = ["as_bool", "as_bool_array", "as_int", "as_level", "as_number_in", "as_probability"]
+
+
+def as_int(value: Any, name: str, *, minimum: int = 0, whole_floats: bool = False,
+           must: str | None = None) -> int:
+    """`value` as an int >= `minimum`.
+
+    Parameters
+    ----------
+    value : Any
+        An integer (Python or numpy; not a bool). With `whole_floats`, a finite float equal to an
+        integer (3.0, e.g. from a pandas sum) is accepted too.
+    name : str
+        The argument's name, for the message.
+    minimum : int
+        The least value allowed.
+    whole_floats : bool
+        Accept floats that are whole numbers.
+    must : str, optional
+        What the message says the value must be; default "a non-negative integer" (minimum 0)
+        or "an integer >= <minimum>".
+
+    Returns
+    -------
+    int
+    """
+    if must is None:
+        must = "a non-negative integer" if minimum == 0 else f"an integer >= {minimum}"
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        if not (whole_floats and isinstance(value, (float, np.floating)) and math.isfinite(value)
+                and value == int(value)):
+            raise ValueError(f"{name} must be {must}, got {value!r}")
+    out = int(value)
+    if out < minimum:
+        raise ValueError(f"{name} must be {must}, got {value!r}")
+    return out
+
+
+def as_number_in(value: Any, name: str, low: float, high: float, *, closed: bool, must: str) -> float:
+    """`value` (a real number, not a bool) as a float in [low, high] (`closed`) or (low, high).
+
+    NaN is never in range. The message is ``<name> must be <must>, got <value>``.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be {must}, got {value!r}")
+    inside = low <= value <= high if closed else low < value < high
+    if not inside:
+        raise ValueError(f"{name} must be {must}, got {value!r}")
+    return float(value)
+
+
+def as_probability(p: Any, name: str) -> float:
+    """`p` as a probability, a float in [0, 1]."""
+    return as_number_in(p, name, 0.0, 1.0, closed=True, must="a probability in [0, 1]")
+
+
+def as_level(level: Any) -> float:
+    """A credible interval's level: anything float() reads, strictly between 0 and 1."""
+    try:
+        lv = float(level)
+    except (TypeError, ValueError):
+        raise ValueError(f"interval level must be a number in (0, 1), got {level!r}") from None
+    if not 0.0 < lv < 1.0:
+        raise ValueError(f"interval level must be in (0, 1), got {level!r}")
+    return lv
+
+
+def as_bool(x: Any, name: str) -> bool:
+    """One outcome: a bool (Python or numpy) or the number 0 or 1."""
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, numbers.Real) and x in (0, 1):
+        return bool(x)
+    raise ValueError(f"{name} = {x!r} is not boolean-like (expected 0/1 or True/False)")
+
+
+def as_bool_array(x: Any, name: str) -> np.ndarray:
+    """A 1-D sequence of outcomes (bools or the numbers 0/1) as a bool array; the message names
+    the first bad entry as ``<name>[j]``."""
+    arr = np.asarray(x)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D sequence of 0/1 outcomes, got shape {arr.shape}")
+    if arr.dtype == np.bool_:
+        return arr
+    if arr.dtype.kind in "iuf":
+        bad = (arr != 0) & (arr != 1)
+        if bad.any():
+            j = int(np.argmax(bad))
+            raise ValueError(
+                f"{name}[{j}] = {arr[j].item()!r} is not boolean-like (expected 0/1 or True/False)")
+        return arr == 1
+    if arr.dtype.kind == "O":
+        return np.array([as_bool(v, f"{name}[{j}]") for j, v in enumerate(arr)], dtype=bool)
+    raise ValueError(f"{name} has dtype {arr.dtype}; expected 0/1 or True/False outcomes")
