@@ -68,6 +68,7 @@ def reflected_kde(values: Any, grid: Any, bandwidth: float | None = None,
     integrates to 1 over [0, 1] up to the (negligible) second reflections.  The bandwidth h
     defaults to Scott's rule, sd * n^(-1/5), floored at `min_bandwidth` so that constant or
     nearly constant data (common for task completion) still gives a finite, visible bump.
+    Evaluated by `lbmstats.posteriors.reflected_gaussian_kde`.
     """
     v = np.asarray(values, dtype=float).ravel()
     if v.size == 0:
@@ -80,15 +81,9 @@ def reflected_kde(values: Any, grid: Any, bandwidth: float | None = None,
     h = float(bandwidth)
     if not (np.isfinite(h) and h > 0.0):
         raise ValueError(f"reflected_kde: bandwidth must be positive, got {bandwidth!r}")
-    x = np.asarray(grid, dtype=float)
-    flat = x.ravel()[:, None]
-    norm = 1.0 / (h * np.sqrt(2.0 * np.pi) * v.size)
-    dens = np.zeros(flat.shape[0])
-    for centre in (v, -v, 2.0 - v):
-        dens += np.exp(-0.5 * ((flat - centre[None, :]) / h) ** 2).sum(axis=1)
-    dens *= norm
-    dens[(flat[:, 0] < 0.0) | (flat[:, 0] > 1.0)] = 0.0
-    return dens.reshape(x.shape)
+    from lbmstats.posteriors import reflected_gaussian_kde  # the one reflected KDE
+
+    return reflected_gaussian_kde(v, h, grid, 0.0, 1.0)
 
 
 def _posterior_of(summary: PolicySummary, metric: str) -> Any:

@@ -507,15 +507,11 @@ class DirichletMeanPosterior:
         # scipy's gaussian_kde fixes the bandwidth (Scott's rule); the 1-d sum itself is
         # evaluated by _gaussian_kde_1d, which skips draws too far away to matter
         h = float(np.sqrt(stats.gaussian_kde(self.draws).covariance[0, 0]))
-        flat = x.ravel()
-        dens = _gaussian_kde_1d(self._sorted_draws, h, flat)
         if reflect:
             pos = self.concentration > 0
             lo, hi = float(self.support[pos][0]), float(self.support[pos][-1])
-            dens += _gaussian_kde_1d(self._sorted_draws, h, 2.0 * lo - flat)
-            dens += _gaussian_kde_1d(self._sorted_draws, h, 2.0 * hi - flat)
-            dens[(flat < lo) | (flat > hi)] = 0.0
-        return dens.reshape(x.shape)
+            return reflected_gaussian_kde(self._sorted_draws, h, x, lo, hi, assume_sorted=True)
+        return _gaussian_kde_1d(self._sorted_draws, h, x.ravel()).reshape(x.shape)
 
     @cached_property
     def _sorted_draws(self) -> np.ndarray:
@@ -583,6 +579,43 @@ def dirichlet_mean_intervals(counts: Any, support: Any, prior: float | str = DEF
 _DRAW_BLOCK = 1 << 21  # gamma variates generated at once for DirichletMeanPosterior.draws
 _KDE_CUTOFF = 8.0  # kernel truncated at 8 bandwidths: each omitted term is below exp(-32) = 1.3e-14
 _KDE_CHUNK = 1 << 21  # elements of the (points x draws) block evaluated at once
+
+
+def reflected_gaussian_kde(values: Any, h: float, points: Any, low: float, high: float, *,
+                           assume_sorted: bool = False) -> np.ndarray:
+    """Gaussian kernel density of `values` with bandwidth `h`, reflected at `low` and `high`.
+
+    f(x) = (1/n) sum_i [phi_h(x - v_i) + phi_h(2 low - x - v_i) + phi_h(2 high - x - v_i)] for x
+    in [low, high], 0 outside: the reflections return the mass a plain KDE of values in
+    [low, high] would leak past the bounds, so f integrates to 1 over [low, high] up to the
+    second reflections (mass more than one interval width away). The one reflected KDE of lbmstats:
+    the Dirichlet-mean posterior's density (its draws, reflected at the support points carrying
+    mass) and the raw task-completion violins of lbmstats.plots (reflected at 0 and 1).
+
+    Parameters
+    ----------
+    values : array_like
+        The sample (1-d); `assume_sorted` when it is already in ascending order.
+    h : float
+        Kernel standard deviation, > 0.
+    points : array_like
+        Where to evaluate; the result has its shape.
+    low, high : float
+        The bounds of the sample's range, low <= high.
+
+    Returns
+    -------
+    numpy.ndarray
+        f at `points` (kernel truncated at 8 h: see `_gaussian_kde_1d`).
+    """
+    x = np.asarray(points, dtype=float)
+    v = np.asarray(values, dtype=float) if assume_sorted else np.sort(np.asarray(values, dtype=float).ravel())
+    flat = x.ravel()
+    dens = _gaussian_kde_1d(v, h, flat)
+    dens += _gaussian_kde_1d(v, h, 2.0 * low - flat)
+    dens += _gaussian_kde_1d(v, h, 2.0 * high - flat)
+    dens[(flat < low) | (flat > high)] = 0.0
+    return dens.reshape(x.shape)
 
 
 def _gaussian_kde_1d(sorted_draws: np.ndarray, h: float, points: np.ndarray) -> np.ndarray:

@@ -620,3 +620,26 @@ def test_batch_intervals_equal_the_posterior_interval():
         dirichlet_mean_intervals(np.zeros((1, 7)), sup)
     with pytest.raises(ValueError, match="non-negative integers"):
         dirichlet_mean_intervals(np.full((1, 7), 0.5), sup)
+
+
+def test_reflected_gaussian_kde_is_scipys_kde_reflected_at_any_bounds():
+    """The one reflected KDE (plots' raw violins and the Dirichlet-mean density use it)."""
+    from lbmstats import plots
+    from lbmstats.posteriors import reflected_gaussian_kde
+
+    rng = np.random.default_rng(5)
+    v = rng.uniform(0.2, 0.7, 40)
+    h = 0.05
+    grid = np.linspace(0.1, 0.8, 141)
+    kde = stats.gaussian_kde(v, bw_method=h / v.std(ddof=1))
+    ref = kde(grid) + kde(2 * 0.2 - grid) + kde(2 * 0.7 - grid)
+    ref[(grid < 0.2) | (grid > 0.7)] = 0.0
+    got = reflected_gaussian_kde(v, h, grid, 0.2, 0.7)
+    np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-13 * ref.max())
+    assert np.array_equal(got, reflected_gaussian_kde(np.sort(v), h, grid, 0.2, 0.7, assume_sorted=True))
+    fine = np.linspace(0.2, 0.7, 20001)
+    assert np.trapezoid(reflected_gaussian_kde(v, h, fine, 0.2, 0.7), fine) == pytest.approx(1.0, abs=1e-3)
+    # the plots' KDE of raw values is this one at the bounds 0 and 1
+    u = rng.integers(0, 7, 30) / 6
+    g = np.linspace(0, 1, 151)
+    assert np.array_equal(plots.reflected_kde(u, g, bandwidth=0.08), reflected_gaussian_kde(u, 0.08, g, 0.0, 1.0))
