@@ -22,6 +22,20 @@ def _outcomes(df: pd.DataFrame) -> pd.DataFrame:
     return df[OUT].reset_index(drop=True)
 
 
+def test_table_column_order_is_the_schemas():
+    """The rollout table's column order has one home, lbmstats.schema.COLUMNS; the sim's own
+    columns follow it, and columns nobody knows come last."""
+    from lbmstats.schema import COLUMNS
+    from lbmstats_sim.table import ORDER, SIM_COLUMNS, finalize
+
+    names = [c.name for c in COLUMNS]
+    assert ORDER == names + list(SIM_COLUMNS)
+    row = {"zz_extra": 1, "seed": 3, "status": "ok", "trial": 0, "success": True, "task": "t", "policy": "p",
+           "started_at": "2026-01-01T00:00:00Z", "condition": "nominal", "task_version": 1}
+    df = finalize(pd.DataFrame([row]))
+    assert list(df.columns) == [n for n in names if n in row] + ["seed", "zz_extra"]
+
+
 def test_serial_campaign_schema_pairs_and_resume(tmp_path, monkeypatch):
     out = tmp_path / "r.parquet"
     pols = {"expert": ExpertFactory(), "noisy": ExpertFactory(noise=0.03)}
