@@ -123,19 +123,9 @@ def least_n_max(p_a: float, p_b: float, target: float, k: int = 2, alpha: float 
             cache[n] = pair_power(p_a, p_b, n, k, alpha, mode)
         return cache[n]
 
-    hi = 1
-    while at(hi).p_correct < target:
-        if hi >= limit:
-            raise SessionError(f"even n_max={limit} bundles reach only power {at(hi).p_correct:.3f} "
-                               f"< {target}; the difference is too small to detect")
-        hi = min(2 * hi, limit)
-    lo = hi // 2  # at(lo) < target (or lo == 0)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if at(mid).p_correct >= target:
-            hi = mid
-        else:
-            lo = mid
+    hi = _least_n_reaching(lambda n: at(n).p_correct, target, 1, limit,
+                           lambda v: f"even n_max={limit} bundles reach only power {v:.3f} "
+                                     f"< {target}; the difference is too small to detect")
     # power is only nearly monotone in n_max: look for an earlier crossing just below
     best = hi
     for n in range(hi - 1, max(0, hi - 1 - confirm_window), -1):
@@ -249,17 +239,28 @@ def least_n_max_session(p: Any, target: float, alpha: float = 0.05, correction: 
             cache[n] = session_power(rates, n, alpha, correction, mode, n_sessions, seed)
         return cache[n]
 
-    hi = 8
-    while at(hi).p_full_ranking < target:
+    hi = _least_n_reaching(lambda n: at(n).p_full_ranking, target, 8, limit,
+                           lambda v: f"even n_max={limit} bundles reach only P(full ranking) "
+                                     f"{v:.3f} < {target}; the differences are too small")
+    return at(hi)
+
+
+def _least_n_reaching(value: Callable[[int], float], target: float, start: int, limit: int,
+                      shortfall: Callable[[float], str]) -> int:
+    """The least n_max in 1..limit with value(n_max) >= target, value taken as nondecreasing in n_max:
+    doubling from `start` (capped at `limit`) to the first n_max that reaches the target, then
+    bisection down to the last one below it. SessionError(shortfall(v)) when the doubling reaches
+    `limit` and its value v is still short. The callers cache `value` (each n_max is computed once)."""
+    hi = start
+    while value(hi) < target:
         if hi >= limit:
-            raise SessionError(f"even n_max={limit} bundles reach only P(full ranking) "
-                               f"{at(hi).p_full_ranking:.3f} < {target}; the differences are too small")
+            raise SessionError(shortfall(value(hi)))
         hi = min(2 * hi, limit)
-    lo = hi // 2 if hi > 8 else 0
+    lo = hi // 2 if hi > start else 0  # value(lo) < target (or lo == 0)
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if at(mid).p_full_ranking >= target:
+        if value(mid) >= target:
             hi = mid
         else:
             lo = mid
-    return at(hi)
+    return hi

@@ -160,3 +160,22 @@ def test_session_target_power_and_bad_input():
     r = run_cli("power", "--p", "0.5,0.9", "--n-max", "40", "--sessions", "500", "--format", "json")
     d = json.loads(r.out)
     assert d["correction"] == "holm" and d["sessions"] == 500 and len(d["pairs"]) == 1
+
+
+def test_least_n_reaching_is_the_least_n_of_a_nondecreasing_curve():
+    """The one doubling-then-bisection search of both n_max planners, against brute force."""
+    from lbmstats.session.errors import SessionError
+    from lbmstats.session.power import _least_n_reaching
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        limit = int(rng.integers(1, 300))
+        curve = np.sort(rng.random(limit + 1))  # value(n) = curve[n], nondecreasing
+        target = float(rng.random())
+        start = int(rng.choice([1, 8]))
+        reach = [n for n in range(1, limit + 1) if curve[n] >= target]
+        if not reach or start > limit:
+            continue
+        assert _least_n_reaching(curve.__getitem__, target, start, limit, str) == reach[0]
+    with pytest.raises(SessionError, match="^short 0.5$"):
+        _least_n_reaching(lambda n: 0.5, 0.9, 1, 40, lambda v: f"short {v}")
