@@ -481,3 +481,24 @@ def test_duplicates_across_files_name_the_inputs(tmp_path: Path):
     assert res.exit_code == 2
     assert "the table of 2 files" in res.output and "duplicate rollout" in res.output
     assert "policy='p'" in res.output and "trial=1000" in res.output
+
+
+@pytest.mark.parametrize("content, message", [
+    (None, "no such file"),
+    (b"trial_id,arm\n\xe9t\xe9,A\n", r"not UTF-8 text \(byte 13\)"),
+    (b'"trial_id,arm\nA,B\n', "malformed CSV"),  # a quote left open in the header
+])
+def test_csv_exports_share_one_reading_rule(tmp_path: Path, content, message):
+    """Dryad and fieldtrial exports are opened by lbmstats.io._common.open_csv: the same one line
+    for a missing file, non-UTF-8 bytes and malformed CSV."""
+    import re
+
+    from lbmstats.errors import RolloutTableError
+    from lbmstats.io.dryad import read_dryad
+
+    f = tmp_path / "x.csv"
+    if content is not None:
+        f.write_bytes(content)
+    for read in (read_fieldtrial, read_dryad):
+        with pytest.raises(RolloutTableError, match=f"^{re.escape(str(f))}: {message}"):
+            read(f)

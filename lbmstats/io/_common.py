@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import IO, Any, Iterator, Sequence
 
 import pandas as pd
 
-from lbmstats.errors import UserError
+from lbmstats.errors import RolloutTableError, UserError
 
 
 class RecordError(UserError, ValueError):
@@ -38,6 +40,25 @@ class ImportResult:
     df: pd.DataFrame
     group_by: list[str] = field(default_factory=lambda: ["domain", "condition"])
     notes: list[str] = field(default_factory=list)
+
+
+@contextmanager
+def open_csv(path: str | os.PathLike) -> Iterator[IO[str]]:
+    """A CSV export opened as text (UTF-8, a byte-order mark skipped, newlines left to csv).
+
+    A missing file, bytes that are not UTF-8 and malformed CSV (csv.Error, from a reader with
+    strict=True) are each one RolloutTableError line naming the file, raised by the `with`."""
+    source = str(path)
+    p = Path(path)
+    if not p.is_file():
+        raise RolloutTableError(source, "no such file")
+    try:
+        with open(p, newline="", encoding="utf-8-sig") as f:
+            yield f
+    except UnicodeDecodeError as e:
+        raise RolloutTableError(source, f"not UTF-8 text (byte {e.start})") from None
+    except csv.Error as e:
+        raise RolloutTableError(source, f"malformed CSV: {e}") from None
 
 
 def load_json(path: str | os.PathLike) -> Any:

@@ -45,12 +45,12 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from fractions import Fraction
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from lbmstats.errors import RolloutTableError
+from lbmstats.io._common import open_csv
 
 __all__ = [
     "AGGREGATE_PREFIX",
@@ -341,41 +341,33 @@ def _parse_record(r: _Row, schema: str) -> _Record:
 
 def _records(path: str | os.PathLike) -> Iterator[_Record]:
     source = str(path)
-    p = Path(path)
-    if not p.is_file():
-        raise RolloutTableError(source, "no such file")
-    try:
-        with open(p, newline="", encoding="utf-8-sig") as f:
-            reader = csv.reader(f, strict=True)
-            try:
-                header = tuple(h.strip() for h in next(reader))
-            except StopIteration:
-                raise RolloutTableError(source, "empty file (no header)") from None
-            schema = _schema_of(source, header)
-            seen: dict[tuple, int] = {}
-            count = 0
-            for row_no, fields in enumerate(reader, start=1):
-                line = reader.line_num
-                if not fields or all(not x.strip() for x in fields):
-                    continue  # blank line
-                if len(fields) != len(header):
-                    raise RolloutTableError(source, f"{len(fields)} fields, expected {len(header)} "
-                                            f"(schema {schema})", row=row_no, line=line)
-                r = _Row(source, dict(zip(header, fields)), row_no, line)
-                rec = _parse_record(r, schema)
-                key = (rec.panel.name, rec.fraction, rec.task, rec.method)
-                if key in seen:
-                    raise r.fail(f"duplicate row for panel {rec.panel.name}, task {rec.task}, method "
-                                 f"{rec.method} (first on line {seen[key]})", "Method")
-                seen[key] = line
-                count += 1
-                yield rec
-            if count == 0:
-                raise RolloutTableError(source, "no data rows")
-    except UnicodeDecodeError as e:
-        raise RolloutTableError(source, f"not UTF-8 text (byte {e.start})") from None
-    except csv.Error as e:
-        raise RolloutTableError(source, f"malformed CSV: {e}") from None
+    with open_csv(path) as f:
+        reader = csv.reader(f, strict=True)
+        try:
+            header = tuple(h.strip() for h in next(reader))
+        except StopIteration:
+            raise RolloutTableError(source, "empty file (no header)") from None
+        schema = _schema_of(source, header)
+        seen: dict[tuple, int] = {}
+        count = 0
+        for row_no, fields in enumerate(reader, start=1):
+            line = reader.line_num
+            if not fields or all(not x.strip() for x in fields):
+                continue  # blank line
+            if len(fields) != len(header):
+                raise RolloutTableError(source, f"{len(fields)} fields, expected {len(header)} "
+                                        f"(schema {schema})", row=row_no, line=line)
+            r = _Row(source, dict(zip(header, fields)), row_no, line)
+            rec = _parse_record(r, schema)
+            key = (rec.panel.name, rec.fraction, rec.task, rec.method)
+            if key in seen:
+                raise r.fail(f"duplicate row for panel {rec.panel.name}, task {rec.task}, method "
+                             f"{rec.method} (first on line {seen[key]})", "Method")
+            seen[key] = line
+            count += 1
+            yield rec
+        if count == 0:
+            raise RolloutTableError(source, "no data rows")
 
 
 def _schema_of(source: str, header: tuple[str, ...]) -> str:

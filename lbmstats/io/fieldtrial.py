@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from lbmstats.errors import RolloutTableError
-from lbmstats.io._common import ImportResult
+from lbmstats.io._common import ImportResult, open_csv
 
 __all__ = ["REQUIRED", "read_fieldtrial", "read_fieldtrial_files"]
 
@@ -43,29 +43,21 @@ def read_fieldtrial(path: str | os.PathLike, task: str = "task") -> ImportResult
     Raises RolloutTableError, one line naming file, row (CSV line) and column.
     """
     source = str(path)
-    p = Path(path)
-    if not p.is_file():
-        raise RolloutTableError(source, "no such file")
-    try:
-        with open(p, newline="", encoding="utf-8-sig") as f:
-            reader = csv.DictReader(f, strict=True)
-            header = [h.strip() for h in (reader.fieldnames or [])]
-            if not header:
-                raise RolloutTableError(source, "empty file (no header)")
-            missing = [c for c in REQUIRED if c not in header]
-            if missing:
-                raise RolloutTableError(source, f"not a fieldtrial export (unknown schema version?): missing "
-                                        f"column(s) {', '.join(missing)}; expected the columns of "
-                                        "fieldtrial's EXPORT_FIELDS", column=missing[0])
-            records = []
-            for row_no, raw in enumerate(reader, start=1):
-                if None in raw:
-                    raise RolloutTableError(source, "more fields than the header", row=row_no, line=reader.line_num)
-                records.append((row_no, reader.line_num, {k.strip(): (v or "").strip() for k, v in raw.items()}))
-    except UnicodeDecodeError as e:
-        raise RolloutTableError(source, f"not UTF-8 text (byte {e.start})") from None
-    except csv.Error as e:
-        raise RolloutTableError(source, f"malformed CSV: {e}") from None
+    with open_csv(path) as f:
+        reader = csv.DictReader(f, strict=True)
+        header = [h.strip() for h in (reader.fieldnames or [])]
+        if not header:
+            raise RolloutTableError(source, "empty file (no header)")
+        missing = [c for c in REQUIRED if c not in header]
+        if missing:
+            raise RolloutTableError(source, f"not a fieldtrial export (unknown schema version?): missing "
+                                    f"column(s) {', '.join(missing)}; expected the columns of "
+                                    "fieldtrial's EXPORT_FIELDS", column=missing[0])
+        records = []
+        for row_no, raw in enumerate(reader, start=1):
+            if None in raw:
+                raise RolloutTableError(source, "more fields than the header", row=row_no, line=reader.line_num)
+            records.append((row_no, reader.line_num, {k.strip(): (v or "").strip() for k, v in raw.items()}))
     if not records:
         raise RolloutTableError(source, "empty evaluation (no trials)")
 
