@@ -6,10 +6,12 @@ import csv
 import json
 import math
 import os
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from io import TextIOWrapper
 from pathlib import Path
-from typing import IO, Any, Iterator, Sequence
+from typing import Any, Sequence
 
 import pandas as pd
 
@@ -40,25 +42,6 @@ class ImportResult:
     df: pd.DataFrame
     group_by: list[str] = field(default_factory=lambda: ["domain", "condition"])
     notes: list[str] = field(default_factory=list)
-
-
-@contextmanager
-def open_csv(path: str | os.PathLike) -> Iterator[IO[str]]:
-    """A CSV export opened as text (UTF-8, a byte-order mark skipped, newlines left to csv).
-
-    A missing file, bytes that are not UTF-8 and malformed CSV (csv.Error, from a reader with
-    strict=True) are each one RolloutTableError line naming the file, raised by the `with`."""
-    source = str(path)
-    p = Path(path)
-    if not p.is_file():
-        raise RolloutTableError(source, "no such file")
-    try:
-        with open(p, newline="", encoding="utf-8-sig") as f:
-            yield f
-    except UnicodeDecodeError as e:
-        raise RolloutTableError(source, f"not UTF-8 text (byte {e.start})") from None
-    except csv.Error as e:
-        raise RolloutTableError(source, f"malformed CSV: {e}") from None
 
 
 def load_json(path: str | os.PathLike) -> Any:
@@ -119,3 +102,22 @@ def require(obj: dict, key: str, check, what: str, source: str, record: str) -> 
 def _short(x: Any, limit: int = 40) -> str:
     s = json.dumps(x) if not isinstance(x, str) else repr(x)
     return s if len(s) <= limit else s[:limit] + "..."
+
+
+@contextmanager
+def open_csv(path: str | os.PathLike[str]) -> Iterator[TextIOWrapper]:
+    """A CSV export opened as text (UTF-8, a byte-order mark skipped, newlines left to csv).
+
+    A missing file, bytes that are not UTF-8 and malformed CSV (csv.Error, from a reader with
+    strict=True) are each one RolloutTableError line naming the file, raised by the `with`."""
+    source = str(path)
+    p = Path(path)
+    if not p.is_file():
+        raise RolloutTableError(source, "no such file")
+    try:
+        with open(p, newline="", encoding="utf-8-sig") as f:
+            yield f
+    except UnicodeDecodeError as e:
+        raise RolloutTableError(source, f"not UTF-8 text (byte {e.start})") from None
+    except csv.Error as e:
+        raise RolloutTableError(source, f"malformed CSV: {e}") from None
