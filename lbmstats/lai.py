@@ -81,6 +81,7 @@ from scipy import stats
 from scipy.special import xlogy
 
 from lbmstats import calibration_cache
+from lbmstats.stopping_rule import A_BETTER, B_BETTER, UNDECIDED, first_crossing
 from lbmstats.validation import as_bool, as_bool_array, as_int, as_number_in, as_probability
 
 __all__ = [
@@ -101,9 +102,6 @@ __all__ = [
     "type_one_error_for_boundary",
 ]
 
-A_BETTER: Final = "a>b"
-B_BETTER: Final = "b>a"
-UNDECIDED: Final = "undecided"
 DECISIONS: Final = (A_BETTER, B_BETTER, UNDECIDED)
 MODES: Final = ("strict", "per-direction")
 NULLS: Final = ("independent", "discordant")
@@ -1004,20 +1002,9 @@ class LaiTest:
             raise ValueError(f"{m} pairs exceed the budget n_max={self.n_max}")
         if m == 0:
             return LaiResult(UNDECIDED, 0, 0, 0, 0, 0, self.n_max, self.alpha, self.c, self.mode)
-        disc = a != b
-        n_d = np.cumsum(disc)
-        w_a = np.cumsum(disc & a)
-        k = self._k[n_d]
-        hit = disc & (k > 0) & ((w_a >= k) | (n_d - w_a >= k))
-        if hit.any():
-            i = int(np.argmax(hit))
-            decision = A_BETTER if w_a[i] >= k[i] else B_BETTER
-        else:
-            i = m - 1
-            decision = UNDECIDED
-        nd, wa = int(n_d[i]), int(w_a[i])
-        return LaiResult(decision, i + 1, m, nd, wa, nd - wa, self.n_max, self.alpha, self.c,
-                         self.mode)
+        i, decision, nd, wa = first_crossing(a, b, self.boundary)
+        return LaiResult(decision, (i if i is not None else m - 1) + 1, m, nd, wa, nd - wa, self.n_max,
+                         self.alpha, self.c, self.mode)
 
     def operating_characteristics(self, p_a: float, p_b: float) -> OperatingCharacteristics:
         """Exact P(a>b), P(b>a), P(undecided), E[pairs] and stopping-time pmf for independent

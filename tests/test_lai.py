@@ -844,3 +844,30 @@ def test_error_bound_covers_the_untruncated_error():
         assert full <= cal.type_one_error_bound <= alpha
         ua, ub, ut = lai.type_one_error_bound_for_boundary(cal.boundary)
         assert ut == cal.type_one_error_bound and ua == ub
+
+
+def test_lai_rule_has_one_implementation_shared_by_sessions_and_the_family_runner() -> None:
+    """LaiTest.run, the session's pair test and sequential_family's batch runner agree path by path."""
+    from lbmstats import stopping_rule
+    from lbmstats.sequential_family import NEVER, Ladder, path_crossings
+    from lbmstats.session.state import sequential_pair_test
+
+    test = LaiTest(n_max=60, alpha=0.05)
+    lad = Ladder.frozen(test.boundary, 0.05, 1, test.mode, test.null, test.type_one_error)
+    rng = np.random.default_rng(11)
+    decided = 0
+    for _ in range(300):
+        pa, pb = rng.uniform(0.05, 0.95, size=2)
+        m = int(rng.integers(1, 61))
+        xa, xb = rng.random(m) < pa, rng.random(m) < pb
+        i, decision, nd, wa = stopping_rule.first_crossing(xa, xb, test.boundary)
+        stop = None if i is None else i + 1
+        decided += stop is not None
+        r = test.run(xa, xb)
+        assert (r.decision, r.stopped_at, r.n_discordant, r.wins_a) == (decision, stop or m, nd, wa)
+        s = sequential_pair_test(xa, xb, test.boundary)
+        assert (s.decision, s.stopped_at, s.n_discordant, s.wins_a) == (decision, stop, nd, wa)
+        tau, side = path_crossings(xa, xb, lad)
+        assert (None if tau[0] == NEVER else int(tau[0]) + 1) == stop
+        assert {1: "a>b", -1: "b>a", 0: "undecided"}[int(side[0])] == decision
+    assert 50 < decided < 300  # both outcomes are exercised

@@ -27,6 +27,7 @@ import numpy as np
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.model import Entry, Plan
+from lbmstats.stopping_rule import A_BETTER, first_crossing
 
 UNDECIDED = "undecided"
 
@@ -49,25 +50,16 @@ def sequential_pair_test(xa: np.ndarray, xb: np.ndarray, boundary: np.ndarray) -
     Pair i is discordant when xa[i] != xb[i]; after the n-th discordant pair with w wins for one
     side, the test stops for that side when boundary[n-1] > 0 and w >= boundary[n-1]. Concordant
     pairs use budget but cannot stop the test (the state does not move). Vectorised: cumulative
-    sums against the boundary, as lbmstats.lai.LaiTest.run does.
+    sums against the boundary: lbmstats.lai.first_crossing, the rule LaiTest.run uses.
     """
     xa = np.asarray(xa, dtype=bool)
     xb = np.asarray(xb, dtype=bool)
     if len(xa) == 0:
         return PairOutcome(UNDECIDED, None, 0, 0, 0, 0)
-    disc = xa != xb
-    n = np.cumsum(disc)
-    wa = np.cumsum(xa & ~xb)
-    wb = np.cumsum(xb & ~xa)
-    k = np.where(n > 0, boundary[np.maximum(n, 1) - 1], 0)
-    hit_a = disc & (k > 0) & (wa >= k)
-    hit_b = disc & (k > 0) & (wb >= k)
-    hit = np.flatnonzero(hit_a | hit_b)
-    if len(hit) == 0:
-        return PairOutcome(UNDECIDED, None, len(xa), int(n[-1]), int(wa[-1]), int(wb[-1]))
-    t = int(hit[0])
-    decision = "a>b" if hit_a[t] else "b>a"
-    return PairOutcome(decision, t + 1, t + 1, int(n[t]), int(wa[t]), int(wb[t]))
+    t, decision, nd, wa = first_crossing(xa, xb, boundary)
+    if t is None:
+        return PairOutcome(UNDECIDED, None, len(xa), nd, wa, nd - wa)
+    return PairOutcome("a>b" if decision == A_BETTER else "b>a", t + 1, t + 1, nd, wa, nd - wa)
 
 
 def wins_needed(n: int, wins: int, remaining: int, boundary: np.ndarray) -> int | None:

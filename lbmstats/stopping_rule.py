@@ -1,0 +1,40 @@
+"""Lai's stopping rule on one path of paired outcomes: its one implementation (numpy only).
+
+`lbmstats.lai.LaiTest.run` and the live session's pair test (`lbmstats.session.state`) both call
+`first_crossing`; `lbmstats.sequential_family.batch_crossings` is the same rule vectorised over
+many simulated paths (tests check that they agree). Kept free of scipy so that the session CLI
+starts fast.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# the decisions, as lbmstats.lai exports them (a>b: the first policy is better)
+A_BETTER = "a>b"
+B_BETTER = "b>a"
+UNDECIDED = "undecided"
+
+
+def first_crossing(a: np.ndarray, b: np.ndarray, boundary: np.ndarray) -> tuple[int | None, str, int, int]:
+    """Lai's stopping rule on one path of paired outcomes: the one implementation.
+
+    Pair i is discordant when a[i] != b[i]; after the n-th discordant pair, with w wins for one
+    side, the test stops for that side when boundary[n-1] > 0 and w >= boundary[n-1]. Concordant
+    pairs use budget but cannot stop the test. `a`, `b`: bool arrays of equal length >= 1;
+    `boundary` covers at least the path's discordant pairs.
+
+    Returns ``(i, decision, n_discordant, wins_a)``: the 0-based index of the stopping pair (None
+    when the path never crosses) with the decision there (A_BETTER, B_BETTER or UNDECIDED), and the
+    discordant count and a's discordant wins at that pair (at the last pair when undecided).
+    Vectorised: cumulative sums against the boundary, O(len) numpy work.
+    """
+    disc = a != b
+    n_d = np.cumsum(disc)
+    w_a = np.cumsum(disc & a)
+    k = np.concatenate([[0], np.asarray(boundary, dtype=np.int64)])[n_d]
+    hit = disc & (k > 0) & ((w_a >= k) | (n_d - w_a >= k))
+    if hit.any():
+        i = int(np.argmax(hit))
+        return i, (A_BETTER if w_a[i] >= k[i] else B_BETTER), int(n_d[i]), int(w_a[i])
+    return None, UNDECIDED, int(n_d[-1]), int(w_a[-1])
