@@ -27,9 +27,7 @@ import numpy as np
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.model import Entry, Plan
-from lbmstats.stopping_rule import A_BETTER, first_crossing
-
-UNDECIDED = "undecided"
+from lbmstats.stopping_rule import A_BETTER, UNDECIDED, first_crossing
 
 
 @dataclass(frozen=True)
