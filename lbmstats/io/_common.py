@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from io import TextIOWrapper
 from pathlib import Path
 from typing import Any, Sequence
 
 import pandas as pd
 
-from lbmstats.errors import UserError
+from lbmstats.errors import RolloutTableError, UserError
 
 
 class RecordError(UserError, ValueError):
@@ -98,3 +102,22 @@ def require(obj: dict, key: str, check, what: str, source: str, record: str) -> 
 def _short(x: Any, limit: int = 40) -> str:
     s = json.dumps(x) if not isinstance(x, str) else repr(x)
     return s if len(s) <= limit else s[:limit] + "..."
+
+
+@contextmanager
+def open_csv(path: str | os.PathLike[str]) -> Iterator[TextIOWrapper]:
+    """A CSV export opened as text (UTF-8, a byte-order mark skipped, newlines left to csv).
+
+    A missing file, bytes that are not UTF-8 and malformed CSV (csv.Error, from a reader with
+    strict=True) are each one RolloutTableError line naming the file, raised by the `with`."""
+    source = str(path)
+    p = Path(path)
+    if not p.is_file():
+        raise RolloutTableError(source, "no such file")
+    try:
+        with open(p, newline="", encoding="utf-8-sig") as f:
+            yield f
+    except UnicodeDecodeError as e:
+        raise RolloutTableError(source, f"not UTF-8 text (byte {e.start})") from None
+    except csv.Error as e:
+        raise RolloutTableError(source, f"malformed CSV: {e}") from None

@@ -11,9 +11,8 @@ from itertools import combinations
 
 import numpy as np
 
+from lbmstats.statuses import STATUSES  # noqa: F401  (re-exported: the session's statuses)
 from lbmstats.vocabulary import Correction, Mode
-
-STATUSES = ("ok", "infra_failure", "invalid")
 
 
 @dataclass(frozen=True)

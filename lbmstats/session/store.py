@@ -22,17 +22,18 @@ import math
 import os
 import re
 import sqlite3
-import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
+from lbmstats.atomic import temp_file_beside
 from lbmstats.session import integrity
 from lbmstats.session.errors import SessionError
-from lbmstats.session.model import STATUSES, Entry, Plan
+from lbmstats.session.model import Entry, Plan
 from lbmstats.session.state import SessionState, compute_state
+from lbmstats.statuses import STATUSES
 
 SCHEMA_VERSION = 2
 APPLICATION_ID = 0x4C424D53  # "LBMS": marks the SQLite file as an lbmstats session
@@ -40,7 +41,9 @@ FORMAT_NAME = "lbmstats-session"
 BUSY_TIMEOUT_S = 30.0
 PLAN_TABLES = ("meta", "plan", "codes", "bundles", "schedule")
 
-_SCHEMA = """
+# the SQL list of the rollout statuses, from their one home: "'ok', 'infra_failure', 'invalid'"
+_SQL_STATUSES = ", ".join(f"'{s}'" for s in STATUSES)
+_SCHEMA = f"""
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE plan (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE codes (code TEXT PRIMARY KEY);
@@ -53,7 +56,7 @@ CREATE TABLE entries (
     kind TEXT NOT NULL CHECK (kind IN ('outcome', 'undo', 'unblind')),
     bundle INTEGER REFERENCES bundles(bundle),
     code TEXT REFERENCES codes(code),
-    status TEXT CHECK (status IN ('ok', 'infra_failure', 'invalid')),
+    status TEXT CHECK (status IN ({_SQL_STATUSES})),
     success INTEGER CHECK (success IN (0, 1)),
     milestones TEXT,
     target INTEGER REFERENCES entries(id),
@@ -129,12 +132,10 @@ def create_session(path: str | os.PathLike, plan: dict[str, Any], codes: Sequenc
         raise SessionError(f"{path}: already exists; choose another name (a session file is never "
                            "overwritten)")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    # the usual permissions (mkstemp alone makes 0600): other operators' accounts must write
+    fd, tmp = temp_file_beside(path)
     os.close(fd)
     tmp_path = Path(tmp)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; other operators' accounts must write
     try:
         con = sqlite3.connect(tmp_path, isolation_level=None)
         try:
