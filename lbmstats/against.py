@@ -20,6 +20,7 @@ from itertools import combinations
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from lbmstats.errors import RolloutTableError, UserError
@@ -28,7 +29,7 @@ from lbmstats.results import AGGREGATE_TASK, Comparison, GroupResult
 __all__ = ["Check", "against_text", "check", "read_letters", "summary_text"]
 
 
-def read_letters(path: str | os.PathLike) -> pd.DataFrame:
+def read_letters(path: str | os.PathLike[str]) -> pd.DataFrame:
     """A reference letters table, normalised to columns policy, letters, task and group columns."""
     source = str(path)
     p = Path(path)
@@ -92,11 +93,11 @@ def _shares(letters: dict[str, str], a: str, b: str) -> bool:
     return bool(set(letters[a]) & set(letters[b]))
 
 
-def _matches(col: pd.Series, value) -> np.ndarray:
+def _matches(col: pd.Series, value: object) -> npt.NDArray[np.bool_]:
     if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_)):
-        num = pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)
+        num: npt.NDArray[np.float64] = pd.to_numeric(col, errors="coerce").to_numpy(dtype=np.float64)
         return np.isclose(num, float(value), rtol=0, atol=1e-9)
-    return (col.astype(str) == str(value)).to_numpy()
+    return (col.astype(str) == str(value)).to_numpy(dtype=bool)
 
 
 def check(comparison: Comparison, ref: pd.DataFrame) -> tuple[list[Check], list[GroupResult]]:
@@ -132,7 +133,7 @@ def _label(r: GroupResult) -> str:
     return " / ".join(parts)
 
 
-def _fmt(v) -> str:
+def _fmt(v: object) -> str:
     if isinstance(v, (float, np.floating)):
         return f"{float(v):g}"
     return str(v)

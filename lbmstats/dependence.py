@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 LEVEL = 0.05  # family-wise level of the diagnostic within one group (Holm over its 2m tests)
 REMEDY = "--null discordant"
@@ -152,7 +153,7 @@ def pair_dependences(pairs: Sequence[tuple[Any, Any]]) -> list[PairDependence]:
 
 
 def group_dependence(checks: dict[tuple[str, str], PairDependence], level: float = LEVEL,
-                     decided: set[tuple[str, str]] | frozenset = frozenset()) -> GroupDependence:
+                     decided: set[tuple[str, str]] | frozenset[tuple[str, str]] = frozenset()) -> GroupDependence:
     """Holm's step-down procedure over the 2m p-values of a group's pairs, family-wise at `level`.
 
     decided: pairs the sequential test declared different. A discordance rate above 1/2 is what
@@ -177,13 +178,13 @@ def group_dependence(checks: dict[tuple[str, str], PairDependence], level: float
     return GroupDependence(level, adjusted, tuple(flags), dict(checks))
 
 
-def holm_adjust(p: Sequence[float]) -> np.ndarray:
+def holm_adjust(p: Sequence[float] | npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """Holm's step-down adjusted p-values (equal to statsmodels' multipletests(method="holm"),
     which the tests check; written out because that call costs far more than the arithmetic)."""
-    p = np.asarray(p, dtype=float)
-    order = np.argsort(p, kind="stable")
-    steps = np.sort(p) * (len(p) - np.arange(len(p)))
-    adj = np.empty_like(p)
+    pv = np.asarray(p, dtype=np.float64)
+    order = np.argsort(pv, kind="stable")
+    steps = np.sort(pv) * (len(pv) - np.arange(len(pv)))
+    adj = np.empty_like(pv)
     adj[order] = np.minimum(1.0, np.maximum.accumulate(steps))
     return adj
 

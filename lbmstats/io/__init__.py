@@ -20,7 +20,7 @@ from pathlib import Path
 FORMATS = ("dryad", "lerobot", "lbm_eval", "fieldtrial", "table")
 
 
-def sniff(path: str | os.PathLike) -> str | None:
+def sniff(path: str | os.PathLike[str]) -> str | None:
     """The importer a file looks like it needs (dryad, lerobot, lbm_eval, fieldtrial), or None.
 
     Reads only the first line of a CSV, or the top-level keys of a JSON file; never raises.

@@ -7,7 +7,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import pandas as pd
 
@@ -40,7 +40,7 @@ class ImportResult:
     notes: list[str] = field(default_factory=list)
 
 
-def load_json(path: str | os.PathLike) -> Any:
+def load_json(path: str | os.PathLike[str]) -> Any:
     """The parsed JSON of a file; RecordError (no such file, not UTF-8, not JSON) otherwise."""
     source = str(path)
     p = Path(path)
@@ -85,7 +85,8 @@ def is_number(x: Any) -> bool:
             and math.isfinite(float(x)))
 
 
-def require(obj: dict, key: str, check, what: str, source: str, record: str) -> Any:
+def require(obj: dict[str, Any], key: str, check: Callable[[Any], bool], what: str, source: str,
+            record: str) -> Any:
     """obj[key], which must pass `check`; a located RecordError naming the field otherwise."""
     if key not in obj:
         raise RecordError(source, "missing", record, key)

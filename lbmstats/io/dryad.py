@@ -339,7 +339,7 @@ def _parse_record(r: _Row, schema: str) -> _Record:
                    completion == 1.0, completion, n_milestones, avg)
 
 
-def _records(path: str | os.PathLike) -> Iterator[_Record]:
+def _records(path: str | os.PathLike[str]) -> Iterator[_Record]:
     source = str(path)
     p = Path(path)
     if not p.is_file():
@@ -352,7 +352,7 @@ def _records(path: str | os.PathLike) -> Iterator[_Record]:
             except StopIteration:
                 raise RolloutTableError(source, "empty file (no header)") from None
             schema = _schema_of(source, header)
-            seen: dict[tuple, int] = {}
+            seen: dict[tuple[str, float | None, str, str], int] = {}
             count = 0
             for row_no, fields in enumerate(reader, start=1):
                 line = reader.line_num
@@ -389,7 +389,7 @@ def _schema_of(source: str, header: tuple[str, ...]) -> str:
                             row=None, line=None)
 
 
-def _load(path: str | os.PathLike) -> list[_Record]:
+def _load(path: str | os.PathLike[str]) -> list[_Record]:
     """All validated records of a file, in file order."""
     return list(_records(path))
 
@@ -407,7 +407,7 @@ def _pooled_only_panels(recs: list[_Record]) -> set[tuple[str, float | None]]:
     return {k for k, v in has_tasks.items() if not v}
 
 
-def read_dryad(path: str | os.PathLike) -> pd.DataFrame:
+def read_dryad(path: str | os.PathLike[str]) -> pd.DataFrame:
     """The rollouts of one Dryad CSV (schemas A-D) as a rollout table, one row per rollout.
 
     Columns: policy, task, trial, success, condition, domain, seen, panel, status ("ok"), plus
@@ -453,7 +453,7 @@ def read_dryad(path: str | os.PathLike) -> pd.DataFrame:
     return df
 
 
-def published_letters(path: str | os.PathLike) -> pd.DataFrame:
+def published_letters(path: str | os.PathLike[str]) -> pd.DataFrame:
     """The CLD letters printed in the paper, one row per published (panel, [fraction,] task, method).
 
     Columns: panel, task, method, letters, n (published rollouts), metric ("success" for schemas
@@ -492,7 +492,7 @@ def grouping(df: pd.DataFrame) -> list[str]:
     return keys
 
 
-def looks_like_dryad(path: str | os.PathLike) -> bool:
+def looks_like_dryad(path: str | os.PathLike[str]) -> bool:
     """Whether the file's first line is the header of a Dryad schema (A-E); never raises."""
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:

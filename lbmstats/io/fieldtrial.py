@@ -37,7 +37,7 @@ _STATUS = {"completed": "ok", "invalid": "invalid"}
 _RENAME = {"condition": "start_condition", "arm": "policy", "operator": "evaluator", "rig": "station"}
 
 
-def read_fieldtrial(path: str | os.PathLike, task: str = "task") -> ImportResult:
+def read_fieldtrial(path: str | os.PathLike[str], task: str = "task") -> ImportResult:
     """One fieldtrial CSV export as a rollout table (one row per trial attempt).
 
     Raises RolloutTableError, one line naming file, row (CSV line) and column.
@@ -71,7 +71,7 @@ def read_fieldtrial(path: str | os.PathLike, task: str = "task") -> ImportResult
 
     out = []
     for row_no, line, r in records:
-        def fail(msg, col, row_no=row_no, line=line):
+        def fail(msg: str, col: str, row_no: int = row_no, line: int = line) -> RolloutTableError:
             return RolloutTableError(source, msg, row=row_no, column=col, line=line)
 
         for col in ("trial_id", "condition", "arm"):

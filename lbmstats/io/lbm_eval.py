@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -34,7 +34,7 @@ _KNOWN_TOP = {"num_processes", "elapsed_time", "num_requested_evaluations", "num
               "num_success", "success_rate", "evaluations"}
 
 
-def read_lbm_eval(path: str | os.PathLike, policy: str) -> ImportResult:
+def read_lbm_eval(path: str | os.PathLike[str], policy: str) -> ImportResult:
     """One lbm_eval results file as a rollout table (policy = `policy`, one row per evaluation).
 
     Raises RecordError, one line naming file, record and field, on any deviation from the layout
@@ -59,7 +59,9 @@ def read_lbm_eval(path: str | os.PathLike, policy: str) -> ImportResult:
         raise RecordError(source, "is not a list", None, "evaluations")
     if not evals:
         raise RecordError(source, "empty evaluation (no entries)", None, "evaluations")
-    rows, pending, seen = [], {}, {}
+    rows: list[tuple[str, int, bool, float, str | None]] = []
+    pending: dict[str, int] = {}
+    seen: dict[tuple[str, int], str] = {}
     for i, ev in enumerate(evals):
         rec = f"evaluations[{i}]"
         if not isinstance(ev, dict):
@@ -103,7 +105,7 @@ def read_lbm_eval(path: str | os.PathLike, policy: str) -> ImportResult:
     return ImportResult(df, notes=notes)
 
 
-def _check_count(source: str, data: dict, key: str, value: int) -> None:
+def _check_count(source: str, data: dict[str, Any], key: str, value: int) -> None:
     if key in data and data[key] is not None:
         if not is_int(data[key]) or data[key] != value:
             raise RecordError(source, f"{data[key]!r} but the evaluations hold {value}", None, key)

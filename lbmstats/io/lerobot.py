@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -39,11 +39,11 @@ UNPAIRED_STRIDE = 1_000_000
 _SINGLE_TASK = "task"
 
 
-def _is_bool(x) -> bool:
+def _is_bool(x: Any) -> bool:
     return isinstance(x, bool)
 
 
-def read_lerobot(path: str | os.PathLike, policy: str, task: str = _SINGLE_TASK,
+def read_lerobot(path: str | os.PathLike[str], policy: str, task: str = _SINGLE_TASK,
                  start_seed: int | None = None, unpaired: bool = False, file_index: int = 0) -> ImportResult:
     """One ``eval_info.json`` as a rollout table (policy = `policy`, one row per episode).
 
@@ -72,7 +72,8 @@ def read_lerobot(path: str | os.PathLike, policy: str, task: str = _SINGLE_TASK,
                       f"eval.py) nor 'per_task' (lerobot_eval.py); keys: {', '.join(map(str, data)) or 'none'}")
 
 
-def _single(source, data, policy, task, start_seed, unpaired, file_index) -> ImportResult:
+def _single(source: str, data: dict[str, Any], policy: str, task: str, start_seed: int | None, unpaired: bool,
+            file_index: int) -> ImportResult:
     episodes = data["per_episode"]
     if not isinstance(episodes, list):
         raise RecordError(source, "is not a list", None, "per_episode")
@@ -123,7 +124,8 @@ def _single(source, data, policy, task, start_seed, unpaired, file_index) -> Imp
     return ImportResult(_common_columns(df), notes=notes)
 
 
-def _multi(source, data, policy, start_seed, unpaired, file_index) -> ImportResult:
+def _multi(source: str, data: dict[str, Any], policy: str, start_seed: int | None, unpaired: bool,
+           file_index: int) -> ImportResult:
     tasks = data["per_task"]
     if not isinstance(tasks, list):
         raise RecordError(source, "is not a list", None, "per_task")
@@ -192,7 +194,7 @@ def _multi(source, data, policy, start_seed, unpaired, file_index) -> ImportResu
     return ImportResult(_common_columns(df), notes=[note])
 
 
-def _check_pc_success(source: str, agg, successes: list[bool], name: str) -> None:
+def _check_pc_success(source: str, agg: Any, successes: list[bool], name: str) -> None:
     """The file's own success percentage must equal that of its episodes (catches truncated files)."""
     if not isinstance(agg, dict) or not is_number(agg.get("pc_success")):
         return

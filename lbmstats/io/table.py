@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Sequence
+from typing import NoReturn, Sequence
 
 import numpy as np
 import pandas as pd
@@ -63,7 +63,7 @@ def parse_outcomes(spec: str | None) -> tuple[set[str], set[str]] | None:
     return pos, neg
 
 
-def read_table(path: str | os.PathLike, mapping: dict[str, str] | None = None,
+def read_table(path: str | os.PathLike[str], mapping: dict[str, str] | None = None,
                outcomes: tuple[set[str], set[str]] | None = None, policy: str | None = None,
                group_by: Sequence[str] | None = None) -> ImportResult:
     """A CSV or JSON Lines file as a validated rollout table (`lbmstats.schema.validate_rollouts`).
@@ -118,8 +118,9 @@ def read_table(path: str | os.PathLike, mapping: dict[str, str] | None = None,
     return ImportResult(df, notes=notes)
 
 
-def _outcomes(s: pd.Series, outcomes, source: str, line_offset: int) -> pd.Series:
-    def fail(i: int, msg: str):
+def _outcomes(s: pd.Series, outcomes: tuple[set[str], set[str]] | None, source: str,
+              line_offset: int) -> pd.Series:
+    def fail(i: int, msg: str) -> NoReturn:
         row = i + 1
         raise RolloutTableError(source, msg, row=row, column="success",
                                 line=row + line_offset if line_offset else None)
