@@ -58,6 +58,7 @@ from itertools import combinations
 from typing import Callable, Final, Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     "FAMILY_CORRECTIONS",
@@ -126,19 +127,19 @@ class Ladder:
         return self.m - max(1, min(int(j), self.m))
 
 
-def _union(b1: np.ndarray, b2: np.ndarray) -> np.ndarray:
+def _union(b1: npt.NDArray[np.int64], b2: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
     both = (b1 > 0) & (b2 > 0)
     return np.where(both, np.minimum(b1, b2), np.maximum(b1, b2)).astype(np.int64)
 
 
-def _error(boundary: np.ndarray, mode: str, null: str) -> float:
+def _error(boundary: npt.NDArray[np.int64], mode: str, null: str) -> float:
     from lbmstats.lai import type_one_error_for_boundary
 
     pa, pb = type_one_error_for_boundary(boundary, null)
     return pa + pb if mode == "strict" else max(pa, pb)
 
 
-def _contains(big: np.ndarray, small: np.ndarray) -> bool:
+def _contains(big: npt.NDArray[np.int64], small: npt.NDArray[np.int64]) -> bool:
     """Region of `big` contains the region of `small` (per n: small rejects -> big rejects, no later)."""
     s = small > 0
     return bool(np.all(big[s] > 0) and np.all(big[s] <= small[s]))
@@ -156,7 +157,7 @@ def ladder(n_max: int, alpha: float, m: int, correction: str = "holm", mode: str
         raise ValueError(f"a family needs at least one pair, got m={m}")
     divisors = [m] if correction == "bonferroni" else list(range(m, 0, -1))
     levels, rows, errors, adjusted = [], [], [], []
-    prev: np.ndarray | None = None
+    prev: npt.NDArray[np.int64] | None = None
     for j in divisors:
         level = alpha / j
         cal = calibrate(int(n_max), level, mode, null)
@@ -170,6 +171,8 @@ def ladder(n_max: int, alpha: float, m: int, correction: str = "holm", mode: str
         if err > level:
             # Shrink the calibrated part: union(prev, R(c)) is feasible at c -> 0 (it is prev).
             was_adjusted = True
+            # the first rung (prev is None) is the calibration itself, whose error is <= its level
+            assert prev is not None
             lo, hi = 1e-300, min(float(cal.c), 1e6)
             best = prev.copy()
             first = _union(prev, boundary_for_c(lo, int(n_max)))
@@ -322,7 +325,8 @@ def _shaffer_table(k: int, pairs: tuple[tuple[int, int], ...]) -> tuple[tuple[in
     return tuple(masks), np.array(counts, dtype=np.int64)
 
 
-def shaffer_bound(k: int, pairs: Sequence[tuple[int, int]], rejected: Sequence[bool]) -> int:
+def shaffer_bound(k: int, pairs: Sequence[tuple[int, int]],
+                  rejected: Sequence[bool] | npt.NDArray[np.bool_]) -> int:
     """Most pairs that can be truly equal given that the `rejected` pairs are truly different.
 
     The truly equal pairs are the within-block pairs of a partition of the k policies into blocks
@@ -371,7 +375,7 @@ def level_index_fn(correction: str, m: int, k: int | None = None,
     raise ValueError(f"correction must be one of {FAMILY_CORRECTIONS}, got {correction!r}")
 
 
-def _row_of(divisor: np.ndarray, m: int, correction: str) -> np.ndarray:
+def _row_of(divisor: npt.NDArray[np.int64], m: int, correction: str) -> npt.NDArray[np.int64]:
     if correction == "bonferroni":
         return np.zeros_like(divisor)
     return m - np.clip(divisor, 1, m)
@@ -459,7 +463,8 @@ def run_family(paths: Sequence[tuple[np.ndarray, np.ndarray]], n_max: int | Sequ
     m = len(paths)
     if m == 0:
         return []
-    budgets = [int(n_max)] * m if np.ndim(n_max) == 0 else [int(b) for b in n_max]  # type: ignore[arg-type]
+    n_max_arr = np.asarray(n_max)
+    budgets = [int(n_max_arr)] * m if n_max_arr.ndim == 0 else [int(b) for b in n_max_arr]
     if len(budgets) != m:
         raise ValueError("one n_max per pair is needed")
     if pairs is None:
