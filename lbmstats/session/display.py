@@ -7,7 +7,7 @@ nothing printed before `unblind` can tell which code is which policy.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rich.console import Console
@@ -15,6 +15,9 @@ from rich.table import Table
 
 from lbmstats.session.model import Plan
 from lbmstats.session.state import PairState, SessionState
+
+if TYPE_CHECKING:
+    from lbmstats.dependence import GroupDependence, PairDependence
 
 LEVEL = 0.95  # credible level of the per-code posterior intervals shown
 
@@ -153,7 +156,7 @@ def stop_lines(state: SessionState) -> list[str]:
     return []
 
 
-def dependence(state: SessionState):
+def dependence(state: SessionState) -> tuple[dict[tuple[str, str], PairDependence], GroupDependence]:
     """The dependence diagnostic (lbmstats.dependence) of every pair of codes on the counted bundles.
 
     Returns (per-pair checks {(a, b): PairDependence}, GroupDependence); blind: codes only.

@@ -37,6 +37,7 @@ def export_table(state: SessionState, mapping: dict[str, str], include_incomplet
     rows = []
     left_out = 0
     for e in state.active:
+        assert e.bundle is not None and e.code is not None  # an outcome names its slot
         if e.bundle > state.counted and not include_incomplete:
             left_out += 1
             continue

@@ -32,7 +32,9 @@ import hashlib
 import hmac
 import json
 import secrets
-from typing import Any, Iterator, Sequence
+from typing import Any, Iterator, Sequence, TypeVar
+
+_T = TypeVar("_T")
 
 SECRET_BYTES = 32
 HASH_HEX = 64
@@ -80,7 +82,7 @@ def _uniform_below(stream: Iterator[int], n: int) -> int:
             return u % n
 
 
-def _shuffle(items: list, stream: Iterator[int], first: int | None = None) -> list:
+def _shuffle(items: Sequence[_T], stream: Iterator[int], first: int | None = None) -> list[_T]:
     """Fisher-Yates from the front: position i takes a uniform pick of positions i..end; the
     first `first` positions (all by default) form a uniformly random ordered sample."""
     items = list(items)

@@ -97,7 +97,7 @@ def write_key(path: Path, doc: dict[str, Any]) -> None:
     write_new_file(path, (json.dumps(doc, indent=2) + "\n").encode(), 0o600)
 
 
-def load_key(path: str | os.PathLike) -> SessionKey:
+def load_key(path: str | os.PathLike[str]) -> SessionKey:
     """Read and check a key file; every problem is one SessionError line naming the file."""
     p = Path(path)
     try:

@@ -17,7 +17,9 @@ from rich.console import Console
 
 from lbmstats.session import display
 from lbmstats.session.errors import SessionError
+from lbmstats.session.model import Entry
 from lbmstats.session.parse import outcome_contradiction, parse_milestones
+from lbmstats.session.state import SessionState
 from lbmstats.session.store import SessionStore, utc_now
 
 PROMPT_KEYS = ("[y] success  [n] failure  [f] infra failure (robot fault)  [x] invalid  [u] undo last  "
@@ -71,7 +73,7 @@ def run_live(store: SessionStore, console: Console, evaluator: str, station: str
             failed = [e for e in state.attempts(slot.bundle, slot.code) if e.status != "ok"]
             if failed:
                 out.line(f"re-run: {len(failed)} earlier attempt(s) of this rollout marked "
-                         f"{', '.join(e.status for e in failed)}")
+                         f"{', '.join(str(e.status) for e in failed)}")
             started = utc_now()
             answer = _ask(ask, f"{PROMPT_KEYS}\noutcome of {slot.code}> ").strip().lower()
             if answer in ("q", "quit"):
@@ -155,7 +157,7 @@ def _undo(store: SessionStore, out: "_Out", ask: Callable[[str], str], evaluator
     out.line(f"undone #{target.id} ({_describe(target)}) by entry #{undo.id}")
 
 
-def _describe(e) -> str:
+def _describe(e: Entry) -> str:
     if e.status != "ok":
         what = f"marked {e.status}"
     else:
@@ -165,7 +167,7 @@ def _describe(e) -> str:
     return f"bundle {e.bundle}, code {e.code}, {what}"
 
 
-def _ack(e) -> str:
+def _ack(e: Entry) -> str:
     return f"recorded #{e.id}: {_describe(e)}"
 
 
@@ -180,6 +182,6 @@ class _Out:
     def line(self, text: str) -> None:
         self.console.print(text, markup=False, highlight=False)
 
-    def tables(self, state) -> None:
+    def tables(self, state: SessionState) -> None:
         self.console.print(display.pairs_table(state))
         self.console.print(display.codes_table(state, state.letters() if state.stopped else None))

@@ -18,13 +18,17 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 from scipy import stats
 
 from lbmstats.session.errors import SessionError
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 DEFAULT_KEY = ("domain", "condition", "task", "policy", "trial")
 
@@ -47,18 +51,20 @@ class Kappa:
                 "n": self.n}
 
 
-def cohens_kappa(x: Sequence[bool], y: Sequence[bool], level: float = 0.95) -> Kappa:
+def cohens_kappa(x: Sequence[bool] | npt.NDArray[np.bool_], y: Sequence[bool] | npt.NDArray[np.bool_],
+                 level: float = 0.95) -> Kappa:
     """Cohen's kappa of paired binary labels x (rater 1) and y (rater 2).
 
     kappa = (p_o - p_e) / (1 - p_e) with p_o the observed agreement and p_e = sum_i p_i. p_.i the
     agreement expected from the raters' marginals. Var(kappa) from Fleiss, Cohen & Everitt (1969).
     """
-    x = np.asarray(x, dtype=bool)
-    y = np.asarray(y, dtype=bool)
-    n = len(x)
-    if n == 0 or len(y) != n:
+    xb = np.asarray(x, dtype=bool)
+    yb = np.asarray(y, dtype=bool)
+    n = len(xb)
+    if n == 0 or len(yb) != n:
         raise SessionError("kappa needs the same, non-zero number of labels from both raters")
-    table = np.array([[np.sum(~x & ~y), np.sum(~x & y)], [np.sum(x & ~y), np.sum(x & y)]], float) / n
+    table = np.array([[np.sum(~xb & ~yb), np.sum(~xb & yb)], [np.sum(xb & ~yb), np.sum(xb & yb)]],
+                     dtype=np.float64) / n
     rows, cols = table.sum(axis=1), table.sum(axis=0)
     po = float(np.trace(table))
     pe = float(rows @ cols)
@@ -123,7 +129,7 @@ class QAResult:
                 "corrections": corr}
 
 
-def read_for_qa(path: str | os.PathLike) -> pd.DataFrame:
+def read_for_qa(path: str | os.PathLike[str]) -> pd.DataFrame:
     from lbmstats.schema import read_rollouts
 
     df = read_rollouts(path)
@@ -196,18 +202,18 @@ def compare_raters(primary: pd.DataFrame, review: pd.DataFrame, key: Sequence[st
                     corrections=corr, level=level)
 
 
-def render_qa(res: QAResult, console) -> None:
+def render_qa(res: QAResult, console: Console) -> None:
     from rich.table import Table
     from rich.text import Text
 
     def pct(r: Rate) -> str:
-        if r.rate is None:
+        if r.rate is None or r.interval is None:  # both None exactly when nothing was compared
             return "-"
         lo, hi = r.interval
         return f"{r.rate:.2%} ({r.discrepant}/{r.n}); {res.level:.0%} CI [{lo:.2%}, {hi:.2%}]"
 
     def kap(k: Kappa | None) -> str:
-        if k is None or k.kappa is None:
+        if k is None or k.kappa is None or k.se is None or k.interval is None:  # all None together
             return "undefined (no variation in the labels)"
         return f"{k.kappa:.3f} (SE {k.se:.3f}); {res.level:.0%} CI [{k.interval[0]:.3f}, {k.interval[1]:.3f}]"
 

@@ -22,11 +22,16 @@ Rules (docs/session-format.md states them for operators and auditors):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.model import Entry, Plan
+
+if TYPE_CHECKING:
+    from lbmstats.sequential_family import FamilyPairOutcome
 
 UNDECIDED = "undecided"
 
@@ -152,7 +157,7 @@ class SessionState:
         """The bundle after which the last pair was decided (None while any pair is undecided)."""
         if not self.stopped:
             return None
-        return max(p.outcome.stopped_at for p in self.pairs)
+        return max(p.outcome.stopped_at for p in self.pairs if p.outcome.stopped_at is not None)
 
     @property
     def budget_spent(self) -> bool:
@@ -201,7 +206,7 @@ def active_outcomes(entries: tuple[Entry, ...] | list[Entry]) -> list[Entry]:
     return [e for e in entries if e.kind == "outcome" and e.id not in undone]
 
 
-def family_outcomes(plan: Plan, x: np.ndarray, col: dict[str, int]):
+def family_outcomes(plan: Plan, x: npt.NDArray[np.bool_], col: dict[str, int]) -> list[FamilyPairOutcome]:
     """Every pair's test on the counted bundles x (bundles x codes), under the plan's correction.
 
     The runner is lbmstats.sequential_family.run_family (the one compare uses); its first level's
@@ -230,6 +235,7 @@ def compute_state(plan: Plan, entries: list[Entry] | tuple[Entry, ...]) -> Sessi
     done: dict[tuple[int, str], Entry] = {}
     for e in active:
         if e.status == "ok":
+            assert e.bundle is not None and e.code is not None  # an outcome names its slot
             done[(e.bundle, e.code)] = e
     per_bundle: dict[int, int] = {}
     for (b, _c) in done:
@@ -249,7 +255,7 @@ def compute_state(plan: Plan, entries: list[Entry] | tuple[Entry, ...]) -> Sessi
     remaining = plan.n_max - m
     outcomes = family_outcomes(plan, x, col)
     pairs = []
-    for (a, b), out in zip(plan.pairs, outcomes):
+    for (code_a, code_b), out in zip(plan.pairs, outcomes):
         n = out.n_discordant
         bnd = out.boundary
         now = int(bnd[n - 1]) if n > 0 else 0
@@ -259,7 +265,7 @@ def compute_state(plan: Plan, entries: list[Entry] | tuple[Entry, ...]) -> Sessi
         else:
             need_a = need_b = None
         po = PairOutcome(out.decision, out.stopped_at, out.n_pairs, out.n_discordant, out.wins_a, out.wins_b)
-        pairs.append(PairState(a, b, po, now, need_a, need_b, out.alpha))
+        pairs.append(PairState(code_a, code_b, po, now, need_a, need_b, out.alpha))
 
     summaries = []
     for c in plan.codes:
