@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from lbmstats.entry import markup_safe, printable
-from lbmstats.results import Comparison, GroupResult, assumption_lines, assumptions
+from lbmstats.results import Comparison, GroupResult, PairResult, assumption_lines, assumptions
 
 
 def to_json(comparison: Comparison) -> str:
@@ -62,7 +62,7 @@ def _title(r: GroupResult) -> str:
     return markup_safe(f"{r.metric.replace('_', ' ')} · {g}")  # names are data, never markup
 
 
-def _pair_line(p) -> str:
+def _pair_line(p: PairResult) -> str:
     verdict = {"a>b": f"{p.a} > {p.b}", "b>a": f"{p.b} > {p.a}", "undecided": f"{p.a} ~ {p.b}"}[p.decision]
     extra = []
     if p.test == "lai":
@@ -118,8 +118,8 @@ def render(comparison: Comparison, console: Console) -> None:
                 row.append(str(p.excluded))
             t.add_row(*row)
         console.print(t)
-        for p in r.pairs:
-            console.print("  " + printable(_pair_line(p)), highlight=False, markup=False)
+        for pair in r.pairs:
+            console.print("  " + printable(_pair_line(pair)), highlight=False, markup=False)
         msg = None if r.dependence is None else r.dependence.message()
         if msg is not None:
             if null != "independent":

@@ -483,7 +483,8 @@ def build_report(comparison: Comparison, *, title: str = "lbmstats report",
                           f"<script type='application/json' data-chart='chart-{i}'>"
                           f"{script_json(chart.to_dict())}</script>")
     note_html = "".join(f"<p class='note'>{_e(n)}</p>" for n in notes)
-    bundle = _inline_script(vlc.javascript_bundle(vl_version=_vl_version()))
+    # vl_convert's stub marks `snippet` as required; the function documents it as optional
+    bundle = _inline_script(vlc.javascript_bundle(vl_version=_vl_version()))  # type: ignore[call-arg]
     csp = ("default-src 'none'; script-src 'unsafe-inline' 'unsafe-eval'; "
            "style-src 'unsafe-inline'; img-src data:; font-src data:")
     machine = script_json(comparison.to_dict())
