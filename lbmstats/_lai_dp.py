@@ -18,12 +18,13 @@ bounds to the reported error):
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def absorb(boundary: np.ndarray, q: float, d_stop: int,
-           drop_below: float) -> tuple[np.ndarray, np.ndarray, float, int]:
+def absorb(boundary: npt.NDArray[np.int64], q: float, d_stop: int,
+           drop_below: float) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float, int]:
     """Return ``(f_a, f_b, dropped, steps)``: ``f_a[d-1]`` = P(declare "a>b" exactly at the d-th
     discordant pair), likewise ``f_b``, for d <= ``d_stop``; ``dropped`` the mass removed by
     ``drop_below``; ``steps`` the number of steps actually taken (the walk may be absorbed early)."""

@@ -30,8 +30,10 @@ Degenerate input (the one rule, shared by the torch helper of lbmstats_policy):
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 # ----------------------------------------------------------------- action / proprio
 ACTION_DIM = 20
@@ -83,7 +85,7 @@ def slot_of(name: str) -> int:
         raise KeyError(f"object {name!r} has no slot in the observation vocabulary {OBJECT_VOCABULARY}") from None
 
 
-def encode_objects(poses: dict[str, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+def encode_objects(poses: dict[str, tuple[npt.ArrayLike, npt.ArrayLike]]) -> npt.NDArray[np.float64]:
     """Objects vector (OBJECTS_DIM,) float64 from {name: (xyz, 3x3 rotation)} of the objects present."""
     out = np.zeros(OBJECTS_DIM)
     for name, (pos, mat) in poses.items():
@@ -94,14 +96,14 @@ def encode_objects(poses: dict[str, tuple[np.ndarray, np.ndarray]]) -> np.ndarra
     return out
 
 
-def object_slot(objects: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray, bool]:
+def object_slot(objects: npt.ArrayLike, name: str) -> tuple[npt.NDArray[np.floating[Any]], npt.NDArray[np.floating[Any]], bool]:
     """(xyz, rot6d, present) of object `name` in an objects vector."""
     o = SLOT_DIM * slot_of(name)
     v = np.asarray(objects)
     return v[o:o + 3], v[o + 3:o + 9], bool(v[o + SLOT_PRESENT] > 0.5)
 
 
-def rot_mask(dim: int, slices: tuple[slice, ...]) -> np.ndarray:
+def rot_mask(dim: int, slices: tuple[slice, ...]) -> npt.NDArray[np.bool_]:
     """Boolean mask of length `dim` that is True on the given (rotation) slices."""
     m = np.zeros(dim, dtype=bool)
     for s in slices:
@@ -109,7 +111,7 @@ def rot_mask(dim: int, slices: tuple[slice, ...]) -> np.ndarray:
     return m
 
 
-def objects_passthrough_mask(dim: int) -> np.ndarray:
+def objects_passthrough_mask(dim: int) -> npt.NDArray[np.bool_]:
     """Dims of an objects vector the normaliser leaves untouched: each slot's rot6d and presence bit.
 
     `dim` must be a whole number of SLOT_DIM slots (ValueError otherwise, e.g. for layout 1)."""
@@ -131,7 +133,7 @@ class DegenerateRotationError(ValueError):
     """A rot6d vector that does not define a rotation (non-finite, zero or parallel rows)."""
 
 
-def matrix_to_rot6d(mat: np.ndarray) -> np.ndarray:
+def matrix_to_rot6d(mat: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Encode rotation matrices (..., 3, 3) (or a flat 9-vector) as (..., 6): first two rows, row-major."""
     m = np.asarray(mat, dtype=np.float64)
     if m.shape == (9,):
@@ -141,14 +143,14 @@ def matrix_to_rot6d(mat: np.ndarray) -> np.ndarray:
     return m[..., :2, :].reshape(*m.shape[:-2], 6).copy()
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def _cross(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     # explicit (np.cross is slow for single 3-vectors; the sim decodes two per control step)
     return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
                      a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
 
 
-def rot6d_to_matrix(r6: np.ndarray, *, complete: bool = False) -> np.ndarray:
+def rot6d_to_matrix(r6: npt.ArrayLike, *, complete: bool = False) -> npt.NDArray[np.float64]:
     """Decode (..., 6) rot6d vectors into proper rotation matrices (..., 3, 3) by Gram-Schmidt.
 
     Parameters
@@ -194,7 +196,7 @@ def rot6d_to_matrix(r6: np.ndarray, *, complete: bool = False) -> np.ndarray:
     return np.stack([x, y, _cross(x, y)], axis=-2)
 
 
-def _rot6d_to_matrix_one(r: np.ndarray, complete: bool) -> np.ndarray:
+def _rot6d_to_matrix_one(r: npt.NDArray[np.float64], complete: bool) -> npt.NDArray[np.float64]:
     """rot6d_to_matrix for one finite (6,) vector."""
     a0, a1, a2, b0, b1, b2 = (float(v) for v in r)
     na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
@@ -221,7 +223,7 @@ def _rot6d_to_matrix_one(r: np.ndarray, complete: bool) -> np.ndarray:
                      [x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0]])
 
 
-def orthonormalize_rot6d(r6: np.ndarray) -> np.ndarray:
+def orthonormalize_rot6d(r6: npt.ArrayLike) -> npt.NDArray[np.floating[Any]]:
     """Project arbitrary rot6d vectors onto valid encodings (decode with complete=True, re-encode).
 
     Keeps the input's floating dtype; non-finite input raises DegenerateRotationError."""
