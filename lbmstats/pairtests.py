@@ -12,6 +12,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import numpy.typing as npt
 from scipy import stats
 from statsmodels.stats.contingency_tables import mcnemar
 from statsmodels.stats.multitest import multipletests
@@ -19,7 +20,7 @@ from statsmodels.stats.multitest import multipletests
 CORRECTIONS = ("bonferroni", "holm")
 
 
-def welch_p(a: np.ndarray, b: np.ndarray) -> float:
+def welch_p(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
     """Two-sided p-value of Welch's unequal-variance t-test of mean(a) == mean(b).
 
     Degenerate samples (fewer than 2 values, or both constant) have no variance estimate: equal
@@ -39,7 +40,7 @@ def welch_p(a: np.ndarray, b: np.ndarray) -> float:
     return 1.0 if np.isnan(p) else p
 
 
-def barnard_p(a: np.ndarray, b: np.ndarray) -> float:
+def barnard_p(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
     """Two-sided p-value of Barnard's exact unconditional test of equal success rates (unpaired)."""
     a, b = np.asarray(a, bool), np.asarray(b, bool)
     if len(a) == 0 or len(b) == 0:
@@ -50,7 +51,7 @@ def barnard_p(a: np.ndarray, b: np.ndarray) -> float:
     return float(stats.barnard_exact(table, alternative="two-sided").pvalue)
 
 
-def mcnemar_p(a: np.ndarray, b: np.ndarray) -> float:
+def mcnemar_p(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
     """Two-sided exact McNemar p-value on paired outcomes (binomial test of the discordant pairs)."""
     a, b = np.asarray(a, bool), np.asarray(b, bool)
     n10 = int(np.sum(a & ~b))
@@ -61,7 +62,7 @@ def mcnemar_p(a: np.ndarray, b: np.ndarray) -> float:
     return float(mcnemar(table, exact=True).pvalue)
 
 
-def adjust(p_values: list[float], alpha: float, method: str = "bonferroni") -> tuple[np.ndarray, np.ndarray]:
+def adjust(p_values: list[float], alpha: float, method: str = "bonferroni") -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.float64]]:
     """Family-wise error control over one group's pairs: (reject, adjusted p-values)."""
     if method not in CORRECTIONS:
         raise ValueError(f"unknown correction '{method}' (use {' or '.join(CORRECTIONS)})")

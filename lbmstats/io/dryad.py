@@ -48,6 +48,7 @@ from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from lbmstats.errors import RolloutTableError
@@ -175,8 +176,8 @@ class _Record:
     method: str
     letters: str
     metric: str  # "success" or "task_completion"
-    success: np.ndarray  # bool per rollout
-    completion: np.ndarray | None  # float per rollout (schemas C/D)
+    success: npt.NDArray[np.bool_]  # bool per rollout
+    completion: npt.NDArray[np.float64] | None  # float per rollout (schemas C/D)
     n_milestones: int | None
     published_mean: float
 
@@ -227,7 +228,7 @@ class _Row:
             raise self.fail("empty array (no rollouts)", column)
         return [item.strip() for item in body.split(",")]
 
-    def bools(self, column: str) -> np.ndarray:
+    def bools(self, column: str) -> npt.NDArray[np.bool_]:
         items = self.array(column)
         out = np.empty(len(items), dtype=bool)
         for i, item in enumerate(items):
@@ -239,7 +240,7 @@ class _Row:
                 raise self.fail(f"item {i} is '{_short(item)}', not True or False", column)
         return out
 
-    def floats(self, column: str) -> np.ndarray:
+    def floats(self, column: str) -> npt.NDArray[np.float64]:
         items = self.array(column)
         out = np.empty(len(items), dtype=float)
         for i, item in enumerate(items):
@@ -253,7 +254,7 @@ def _short(s: str, limit: int = 40) -> str:
     return s if len(s) <= limit else s[:limit] + "..."
 
 
-def _exact_levels(bins: np.ndarray, row: _Row, column: str) -> np.ndarray:
+def _exact_levels(bins: npt.NDArray[np.float64], row: _Row, column: str) -> npt.NDArray[np.float64]:
     """Exact rational values of published (rounded) milestone levels, as floats.
 
     Each level must be within 1e-6 of a fraction k/d with d <= 1000; the published bins are
@@ -268,7 +269,7 @@ def _exact_levels(bins: np.ndarray, row: _Row, column: str) -> np.ndarray:
     return out
 
 
-def _snap(values: np.ndarray, levels: np.ndarray, row: _Row, column: str) -> np.ndarray:
+def _snap(values: npt.NDArray[np.float64], levels: npt.NDArray[np.float64], row: _Row, column: str) -> npt.NDArray[np.float64]:
     """Replace each value by the nearest level; reject values that are not a rounding of one."""
     right = np.clip(np.searchsorted(levels, values), 0, levels.size - 1)
     left = np.clip(right - 1, 0, levels.size - 1)

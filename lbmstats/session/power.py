@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
+import numpy.typing as npt
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.plan import bonferroni_alpha
@@ -46,7 +47,7 @@ class PowerResult:
     p_b_better: float
     p_undecided: float
     expected_bundles: float
-    stopping_pmf: np.ndarray
+    stopping_pmf: npt.NDArray[np.float64]
 
     @property
     def p_correct(self) -> float:

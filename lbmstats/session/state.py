@@ -48,7 +48,7 @@ class PairOutcome:
     wins_b: int
 
 
-def sequential_pair_test(xa: np.ndarray, xb: np.ndarray, boundary: np.ndarray) -> PairOutcome:
+def sequential_pair_test(xa: npt.ArrayLike, xb: npt.ArrayLike, boundary: npt.NDArray[np.int64]) -> PairOutcome:
     """Lai's paired test with a given boundary, on the paired successes xa, xb (in order).
 
     Pair i is discordant when xa[i] != xb[i]; after the n-th discordant pair with w wins for one
@@ -75,7 +75,7 @@ def sequential_pair_test(xa: np.ndarray, xb: np.ndarray, boundary: np.ndarray) -
     return PairOutcome(decision, t + 1, t + 1, int(n[t]), int(wa[t]), int(wb[t]))
 
 
-def wins_needed(n: int, wins: int, remaining: int, boundary: np.ndarray) -> int | None:
+def wins_needed(n: int, wins: int, remaining: int, boundary: npt.NDArray[np.int64]) -> int | None:
     """Fewest further discordant wins in a row that would let a side with `wins` of `n` stop.
 
     Only the `remaining` bundles of the budget are available; None when no run of wins within
