@@ -103,7 +103,7 @@ class Ladder:
     null: str
     correction: str
     levels: tuple[float, ...]
-    boundaries: np.ndarray  # (L, n_max), read-only
+    boundaries: npt.NDArray[np.int64]  # (L, n_max), read-only
     errors: tuple[float, ...]
     adjusted: tuple[bool, ...]
 
@@ -112,7 +112,7 @@ class Ladder:
         return len(self.levels)
 
     @classmethod
-    def frozen(cls, boundary: np.ndarray, alpha: float, m: int, mode: str, null: str,
+    def frozen(cls, boundary: npt.ArrayLike, alpha: float, m: int, mode: str, null: str,
                type_one_error: float) -> "Ladder":
         """A one-level (Bonferroni) ladder from a boundary frozen elsewhere (a session plan)."""
         b = np.asarray(boundary, dtype=np.int64)[None, :].copy()
@@ -205,7 +205,7 @@ def ladder(n_max: int, alpha: float, m: int, correction: str = "holm", mode: str
 # --------------------------------------------------------------------------------------------------
 # Crossing times of paths against every level of the ladder
 # --------------------------------------------------------------------------------------------------
-def batch_crossings(xa: np.ndarray, xb: np.ndarray, lad: Ladder) -> tuple[np.ndarray, np.ndarray]:
+def batch_crossings(xa: npt.ArrayLike, xb: npt.ArrayLike, lad: Ladder) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """First crossing of each ladder region by S paired paths at once.
 
     xa, xb: (S, T) paired successes, T <= n_max. Returns ``(tau, side)`` of shape (S, L): ``tau[s, r]``
@@ -266,14 +266,14 @@ def batch_crossings(xa: np.ndarray, xb: np.ndarray, lad: Ladder) -> tuple[np.nda
 _TABLE_MAX_N: Final = 1500
 
 
-def _outside_table(lad: Ladder, n_t: int) -> np.ndarray:
+def _outside_table(lad: Ladder, n_t: int) -> npt.NDArray[np.int64]:
     """H[n, w] = number of ladder regions that do not contain the state (n discordant, w wins for
     the leading side), for n, w = 0..n_t."""
     return _outside_table_cached(lad.boundaries.tobytes(), lad.boundaries.shape, n_t)
 
 
 @functools.lru_cache(maxsize=32)
-def _outside_table_cached(raw: bytes, shape: tuple[int, int], n_t: int) -> np.ndarray:
+def _outside_table_cached(raw: bytes, shape: tuple[int, int], n_t: int) -> npt.NDArray[np.int64]:
     bnd = np.frombuffer(raw, dtype=np.int64).reshape(shape)[:, :n_t]
     w = np.arange(n_t + 1)
     out = np.zeros((n_t + 1, n_t + 1), dtype=np.int64)
@@ -285,7 +285,7 @@ def _outside_table_cached(raw: bytes, shape: tuple[int, int], n_t: int) -> np.nd
     return out
 
 
-def path_crossings(xa: np.ndarray, xb: np.ndarray, lad: Ladder) -> tuple[np.ndarray, np.ndarray]:
+def path_crossings(xa: npt.ArrayLike, xb: npt.ArrayLike, lad: Ladder) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """:func:`batch_crossings` for one path: ``(tau, side)`` of length L."""
     tau, side = batch_crossings(np.asarray(xa, dtype=bool)[None, :], np.asarray(xb, dtype=bool)[None, :], lad)
     return tau[0], side[0]
@@ -312,7 +312,7 @@ def _set_partitions(k: int) -> list[list[int]]:
 
 
 @functools.lru_cache(maxsize=16)
-def _shaffer_table(k: int, pairs: tuple[tuple[int, int], ...]) -> tuple[tuple[int, ...], np.ndarray]:
+def _shaffer_table(k: int, pairs: tuple[tuple[int, int], ...]) -> tuple[tuple[int, ...], npt.NDArray[np.int64]]:
     """(mask of within-block pairs, number of them) for every set partition of k policies."""
     masks, counts = [], []
     for labels in _set_partitions(k):
@@ -341,7 +341,7 @@ def shaffer_bound(k: int, pairs: Sequence[tuple[int, int]],
 
 
 @functools.lru_cache(maxsize=16)
-def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> np.ndarray:
+def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> npt.NDArray[np.int64]:
     """t(R) for every rejected-set bitmask R (m <= 15)."""
     masks, counts = _shaffer_table(k, pairs)
     m = len(pairs)
@@ -355,7 +355,7 @@ def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> np.ndarra
 
 
 def level_index_fn(correction: str, m: int, k: int | None = None,
-                   pairs: Sequence[tuple[int, int]] | None = None) -> Callable[[np.ndarray], np.ndarray]:
+                   pairs: Sequence[tuple[int, int]] | None = None) -> Callable[[npt.NDArray[np.bool_]], npt.NDArray[np.int64]]:
     """divisor(decided) -> j: the current level alpha/j of a family, for decided masks (S, m)."""
     if correction == "bonferroni":
         return lambda decided: np.full(decided.shape[0], m, dtype=np.int64)
@@ -381,8 +381,8 @@ def _row_of(divisor: npt.NDArray[np.int64], m: int, correction: str) -> npt.NDAr
     return m - np.clip(divisor, 1, m)
 
 
-def decide_family(tau: np.ndarray, side: np.ndarray, m: int, correction: str,
-                  divisor: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def decide_family(tau: npt.NDArray[np.int64], side: npt.NDArray[np.int64], m: int, correction: str,
+                  divisor: Callable[[npt.NDArray[np.bool_]], npt.NDArray[np.int64]]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """The sequentially rejective procedure for S families at once, on a common clock.
 
     tau[s, p, r], side[s, p, r]: first crossing time of pair p's ladder region r in family s (NEVER:
@@ -442,12 +442,12 @@ class FamilyPairOutcome:
     wins_a: int
     wins_b: int
     alpha: float
-    boundary: np.ndarray
+    boundary: npt.NDArray[np.int64]
 
 
-def run_family(paths: Sequence[tuple[np.ndarray, np.ndarray]], n_max: int | Sequence[int], alpha: float,
+def run_family(paths: Sequence[tuple[npt.ArrayLike, npt.ArrayLike]], n_max: int | Sequence[int], alpha: float,
                correction: str = "holm", mode: str = "strict", null: str = "independent",
-               clocks: Sequence[np.ndarray] | None = None, k: int | None = None,
+               clocks: Sequence[npt.ArrayLike] | None = None, k: int | None = None,
                pairs: Sequence[tuple[int, int]] | None = None,
                ladders: Sequence[Ladder] | None = None) -> list[FamilyPairOutcome]:
     """Run the family's sequential tests (module docstring) on the paired outcomes of every pair.
@@ -516,7 +516,7 @@ def run_family(paths: Sequence[tuple[np.ndarray, np.ndarray]], n_max: int | Sequ
 
 
 def shaffer_adjust(p_values: Sequence[float], alpha: float, k: int,
-                   pairs: Sequence[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+                   pairs: Sequence[tuple[int, int]]) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.float64]]:
     """Shaffer's logically restricted step-down for batch p-values of all-pairs hypotheses.
 
     Ordered p-values p_(1) <= ... are tested in turn; with the set R of pairs rejected so far, the
@@ -565,18 +565,18 @@ class FamilySimulation:
     null: str
     n_sessions: int
     seed: int
-    when: np.ndarray
-    side: np.ndarray
+    when: npt.NDArray[np.int64]
+    side: npt.NDArray[np.int64]
 
     @property
     def pairs(self) -> list[tuple[int, int]]:
         return list(combinations(range(len(self.p)), 2))
 
-    def _truth(self) -> np.ndarray:
+    def _truth(self) -> npt.NDArray[np.int64]:
         """+1 where a is truly better, -1 where b is, 0 where equal, per pair."""
         return np.array([int(np.sign(self.p[i] - self.p[j])) for i, j in self.pairs])
 
-    def _mean_se(self, x: np.ndarray) -> tuple[float, float]:
+    def _mean_se(self, x: npt.ArrayLike) -> tuple[float, float]:
         x = np.asarray(x, dtype=float)
         return float(x.mean()), float(x.std(ddof=1) / math.sqrt(len(x))) if len(x) > 1 else 0.0
 
