@@ -22,12 +22,17 @@ Rules (docs/session-format.md states them for operators and auditors):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.model import Entry, Plan
 from lbmstats.stopping_rule import A_BETTER, UNDECIDED, first_crossing
+
+if TYPE_CHECKING:
+    from lbmstats.sequential_family import FamilyPairOutcome
 
 
 @dataclass(frozen=True)
@@ -42,7 +47,7 @@ class PairOutcome:
     wins_b: int
 
 
-def sequential_pair_test(xa: np.ndarray, xb: np.ndarray, boundary: np.ndarray) -> PairOutcome:
+def sequential_pair_test(xa: npt.ArrayLike, xb: npt.ArrayLike, boundary: npt.NDArray[np.int64]) -> PairOutcome:
     """Lai's paired test with a given boundary, on the paired successes xa, xb (in order).
 
     Pair i is discordant when xa[i] != xb[i]; after the n-th discordant pair with w wins for one
@@ -60,7 +65,7 @@ def sequential_pair_test(xa: np.ndarray, xb: np.ndarray, boundary: np.ndarray) -
     return PairOutcome("a>b" if decision == A_BETTER else "b>a", t + 1, t + 1, nd, wa, nd - wa)
 
 
-def wins_needed(n: int, wins: int, remaining: int, boundary: np.ndarray) -> int | None:
+def wins_needed(n: int, wins: int, remaining: int, boundary: npt.NDArray[np.int64]) -> int | None:
     """Fewest further discordant wins in a row that would let a side with `wins` of `n` stop.
 
     Only the `remaining` bundles of the budget are available; None when no run of wins within
@@ -142,7 +147,7 @@ class SessionState:
         """The bundle after which the last pair was decided (None while any pair is undecided)."""
         if not self.stopped:
             return None
-        return max(p.outcome.stopped_at for p in self.pairs)
+        return max(p.outcome.stopped_at for p in self.pairs if p.outcome.stopped_at is not None)
 
     @property
     def budget_spent(self) -> bool:
@@ -191,7 +196,7 @@ def active_outcomes(entries: tuple[Entry, ...] | list[Entry]) -> list[Entry]:
     return [e for e in entries if e.kind == "outcome" and e.id not in undone]
 
 
-def family_outcomes(plan: Plan, x: np.ndarray, col: dict[str, int]):
+def family_outcomes(plan: Plan, x: npt.NDArray[np.bool_], col: dict[str, int]) -> list[FamilyPairOutcome]:
     """Every pair's test on the counted bundles x (bundles x codes), under the plan's correction.
 
     The runner is lbmstats.sequential_family.run_family (the one compare uses); its first level's
@@ -220,6 +225,7 @@ def compute_state(plan: Plan, entries: list[Entry] | tuple[Entry, ...]) -> Sessi
     done: dict[tuple[int, str], Entry] = {}
     for e in active:
         if e.status == "ok":
+            assert e.bundle is not None and e.code is not None  # an outcome names its slot
             done[(e.bundle, e.code)] = e
     per_bundle: dict[int, int] = {}
     for (b, _c) in done:
@@ -239,7 +245,7 @@ def compute_state(plan: Plan, entries: list[Entry] | tuple[Entry, ...]) -> Sessi
     remaining = plan.n_max - m
     outcomes = family_outcomes(plan, x, col)
     pairs = []
-    for (a, b), out in zip(plan.pairs, outcomes):
+    for (code_a, code_b), out in zip(plan.pairs, outcomes):
         n = out.n_discordant
         bnd = out.boundary
         now = int(bnd[n - 1]) if n > 0 else 0
@@ -249,7 +255,7 @@ def compute_state(plan: Plan, entries: list[Entry] | tuple[Entry, ...]) -> Sessi
         else:
             need_a = need_b = None
         po = PairOutcome(out.decision, out.stopped_at, out.n_pairs, out.n_discordant, out.wins_a, out.wins_b)
-        pairs.append(PairState(a, b, po, now, need_a, need_b, out.alpha))
+        pairs.append(PairState(code_a, code_b, po, now, need_a, need_b, out.alpha))
 
     summaries = []
     for c in plan.codes:
