@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from lbmstats.entry import markup_safe, printable
-from lbmstats.results import Comparison, GroupResult, assumption_lines, assumptions
+from lbmstats.results import Comparison, GroupResult, PairResult, assumption_lines, assumptions
 from lbmstats.vocabulary import A_BETTER, B_BETTER, UNDECIDED
 
 
@@ -63,7 +63,7 @@ def _title(r: GroupResult) -> str:
     return markup_safe(f"{r.metric.replace('_', ' ')} · {g}")  # names are data, never markup
 
 
-def _pair_line(p) -> str:
+def _pair_line(p: PairResult) -> str:
     verdict = {A_BETTER: f"{p.a} > {p.b}", B_BETTER: f"{p.b} > {p.a}", UNDECIDED: f"{p.a} ~ {p.b}"}[p.decision]
     extra = []
     if p.test == "lai":
@@ -119,8 +119,8 @@ def render(comparison: Comparison, console: Console) -> None:
                 row.append(str(p.excluded))
             t.add_row(*row)
         console.print(t)
-        for p in r.pairs:
-            console.print("  " + printable(_pair_line(p)), highlight=False, markup=False)
+        for pair in r.pairs:
+            console.print("  " + printable(_pair_line(pair)), highlight=False, markup=False)
         msg = None if r.dependence is None else r.dependence.message()
         if msg is not None:
             if null != "independent":

@@ -58,6 +58,7 @@ from itertools import combinations
 from typing import Callable, Final, Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from lbmstats.multiplicity import bonferroni_level
 from lbmstats.vocabulary import A_BETTER, B_BETTER, CORRECTIONS, UNDECIDED, Correction, Decision, Mode, Null
@@ -104,7 +105,7 @@ class Ladder:
     null: Null
     correction: Correction
     levels: tuple[float, ...]
-    boundaries: np.ndarray  # (L, n_max), read-only
+    boundaries: npt.NDArray[np.int64]  # (L, n_max), read-only
     errors: tuple[float, ...]
     adjusted: tuple[bool, ...]
 
@@ -113,7 +114,7 @@ class Ladder:
         return len(self.levels)
 
     @classmethod
-    def frozen(cls, boundary: np.ndarray, alpha: float, m: int, mode: Mode, null: Null,
+    def frozen(cls, boundary: npt.ArrayLike, alpha: float, m: int, mode: Mode, null: Null,
                type_one_error: float) -> "Ladder":
         """A one-level (Bonferroni) ladder from a boundary frozen elsewhere (a session plan)."""
         b = np.asarray(boundary, dtype=np.int64)[None, :].copy()
@@ -128,19 +129,19 @@ class Ladder:
         return self.m - max(1, min(int(j), self.m))
 
 
-def _union(b1: np.ndarray, b2: np.ndarray) -> np.ndarray:
+def _union(b1: npt.NDArray[np.int64], b2: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
     both = (b1 > 0) & (b2 > 0)
     return np.where(both, np.minimum(b1, b2), np.maximum(b1, b2)).astype(np.int64)
 
 
-def _error(boundary: np.ndarray, mode: Mode, null: Null) -> float:
+def _error(boundary: npt.NDArray[np.int64], mode: Mode, null: Null) -> float:
     from lbmstats.lai import type_one_error_for_boundary
 
     pa, pb = type_one_error_for_boundary(boundary, null)
     return pa + pb if mode == "strict" else max(pa, pb)
 
 
-def _contains(big: np.ndarray, small: np.ndarray) -> bool:
+def _contains(big: npt.NDArray[np.int64], small: npt.NDArray[np.int64]) -> bool:
     """Region of `big` contains the region of `small` (per n: small rejects -> big rejects, no later)."""
     s = small > 0
     return bool(np.all(big[s] > 0) and np.all(big[s] <= small[s]))
@@ -158,7 +159,7 @@ def ladder(n_max: int, alpha: float, m: int, correction: Correction = "holm", mo
         raise ValueError(f"a family needs at least one pair, got m={m}")
     divisors = [m] if correction == "bonferroni" else list(range(m, 0, -1))
     levels, rows, errors, adjusted = [], [], [], []
-    prev: np.ndarray | None = None
+    prev: npt.NDArray[np.int64] | None = None
     for j in divisors:
         level = bonferroni_level(alpha, j)
         cal = calibrate(int(n_max), level, mode, null)
@@ -172,6 +173,8 @@ def ladder(n_max: int, alpha: float, m: int, correction: Correction = "holm", mo
         if err > level:
             # Shrink the calibrated part: union(prev, R(c)) is feasible at c -> 0 (it is prev).
             was_adjusted = True
+            # the first rung (prev is None) is the calibration itself, whose error is <= its level
+            assert prev is not None
             lo, hi = 1e-300, min(float(cal.c), 1e6)
             best = prev.copy()
             first = _union(prev, boundary_for_c(lo, int(n_max)))
@@ -204,7 +207,7 @@ def ladder(n_max: int, alpha: float, m: int, correction: Correction = "holm", mo
 # --------------------------------------------------------------------------------------------------
 # Crossing times of paths against every level of the ladder
 # --------------------------------------------------------------------------------------------------
-def batch_crossings(xa: np.ndarray, xb: np.ndarray, lad: Ladder) -> tuple[np.ndarray, np.ndarray]:
+def batch_crossings(xa: npt.ArrayLike, xb: npt.ArrayLike, lad: Ladder) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """First crossing of each ladder region by S paired paths at once.
 
     xa, xb: (S, T) paired successes, T <= n_max. Returns ``(tau, side)`` of shape (S, L): ``tau[s, r]``
@@ -265,14 +268,14 @@ def batch_crossings(xa: np.ndarray, xb: np.ndarray, lad: Ladder) -> tuple[np.nda
 _TABLE_MAX_N: Final = 1500
 
 
-def _outside_table(lad: Ladder, n_t: int) -> np.ndarray:
+def _outside_table(lad: Ladder, n_t: int) -> npt.NDArray[np.int64]:
     """H[n, w] = number of ladder regions that do not contain the state (n discordant, w wins for
     the leading side), for n, w = 0..n_t."""
     return _outside_table_cached(lad.boundaries.tobytes(), lad.boundaries.shape, n_t)
 
 
 @functools.lru_cache(maxsize=32)
-def _outside_table_cached(raw: bytes, shape: tuple[int, int], n_t: int) -> np.ndarray:
+def _outside_table_cached(raw: bytes, shape: tuple[int, int], n_t: int) -> npt.NDArray[np.int64]:
     bnd = np.frombuffer(raw, dtype=np.int64).reshape(shape)[:, :n_t]
     w = np.arange(n_t + 1)
     out = np.zeros((n_t + 1, n_t + 1), dtype=np.int64)
@@ -284,7 +287,7 @@ def _outside_table_cached(raw: bytes, shape: tuple[int, int], n_t: int) -> np.nd
     return out
 
 
-def path_crossings(xa: np.ndarray, xb: np.ndarray, lad: Ladder) -> tuple[np.ndarray, np.ndarray]:
+def path_crossings(xa: npt.ArrayLike, xb: npt.ArrayLike, lad: Ladder) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """:func:`batch_crossings` for one path: ``(tau, side)`` of length L."""
     tau, side = batch_crossings(np.asarray(xa, dtype=bool)[None, :], np.asarray(xb, dtype=bool)[None, :], lad)
     return tau[0], side[0]
@@ -311,7 +314,7 @@ def _set_partitions(k: int) -> list[list[int]]:
 
 
 @functools.lru_cache(maxsize=16)
-def _shaffer_table(k: int, pairs: tuple[tuple[int, int], ...]) -> tuple[tuple[int, ...], np.ndarray]:
+def _shaffer_table(k: int, pairs: tuple[tuple[int, int], ...]) -> tuple[tuple[int, ...], npt.NDArray[np.int64]]:
     """(mask of within-block pairs, number of them) for every set partition of k policies."""
     masks, counts = [], []
     for labels in _set_partitions(k):
@@ -324,7 +327,8 @@ def _shaffer_table(k: int, pairs: tuple[tuple[int, int], ...]) -> tuple[tuple[in
     return tuple(masks), np.array(counts, dtype=np.int64)
 
 
-def shaffer_bound(k: int, pairs: Sequence[tuple[int, int]], rejected: Sequence[bool]) -> int:
+def shaffer_bound(k: int, pairs: Sequence[tuple[int, int]],
+                  rejected: Sequence[bool] | npt.NDArray[np.bool_]) -> int:
     """Most pairs that can be truly equal given that the `rejected` pairs are truly different.
 
     The truly equal pairs are the within-block pairs of a partition of the k policies into blocks
@@ -339,7 +343,7 @@ def shaffer_bound(k: int, pairs: Sequence[tuple[int, int]], rejected: Sequence[b
 
 
 @functools.lru_cache(maxsize=16)
-def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> np.ndarray:
+def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> npt.NDArray[np.int64]:
     """t(R) for every rejected-set bitmask R (m <= 15)."""
     masks, counts = _shaffer_table(k, pairs)
     m = len(pairs)
@@ -353,7 +357,7 @@ def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> np.ndarra
 
 
 def level_index_fn(correction: Correction, m: int, k: int | None = None,
-                   pairs: Sequence[tuple[int, int]] | None = None) -> Callable[[np.ndarray], np.ndarray]:
+                   pairs: Sequence[tuple[int, int]] | None = None) -> Callable[[npt.NDArray[np.bool_]], npt.NDArray[np.int64]]:
     """divisor(decided) -> j: the current level alpha/j of a family, for decided masks (S, m)."""
     if correction == "bonferroni":
         return lambda decided: np.full(decided.shape[0], m, dtype=np.int64)
@@ -373,14 +377,14 @@ def level_index_fn(correction: Correction, m: int, k: int | None = None,
     raise ValueError(f"correction must be one of {FAMILY_CORRECTIONS}, got {correction!r}")
 
 
-def _row_of(divisor: np.ndarray, m: int, correction: Correction) -> np.ndarray:
+def _row_of(divisor: npt.NDArray[np.int64], m: int, correction: Correction) -> npt.NDArray[np.int64]:
     if correction == "bonferroni":
         return np.zeros_like(divisor)
     return m - np.clip(divisor, 1, m)
 
 
-def decide_family(tau: np.ndarray, side: np.ndarray, m: int, correction: Correction,
-                  divisor: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def decide_family(tau: npt.NDArray[np.int64], side: npt.NDArray[np.int64], m: int, correction: Correction,
+                  divisor: Callable[[npt.NDArray[np.bool_]], npt.NDArray[np.int64]]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """The sequentially rejective procedure for S families at once, on a common clock.
 
     tau[s, p, r], side[s, p, r]: first crossing time of pair p's ladder region r in family s (NEVER:
@@ -440,12 +444,12 @@ class FamilyPairOutcome:
     wins_a: int
     wins_b: int
     alpha: float
-    boundary: np.ndarray
+    boundary: npt.NDArray[np.int64]
 
 
-def run_family(paths: Sequence[tuple[np.ndarray, np.ndarray]], n_max: int | Sequence[int], alpha: float,
+def run_family(paths: Sequence[tuple[npt.ArrayLike, npt.ArrayLike]], n_max: int | Sequence[int], alpha: float,
                correction: Correction = "holm", mode: Mode = "strict", null: Null = "independent",
-               clocks: Sequence[np.ndarray] | None = None, k: int | None = None,
+               clocks: Sequence[npt.ArrayLike] | None = None, k: int | None = None,
                pairs: Sequence[tuple[int, int]] | None = None,
                ladders: Sequence[Ladder] | None = None) -> list[FamilyPairOutcome]:
     """Run the family's sequential tests (module docstring) on the paired outcomes of every pair.
@@ -461,7 +465,8 @@ def run_family(paths: Sequence[tuple[np.ndarray, np.ndarray]], n_max: int | Sequ
     m = len(paths)
     if m == 0:
         return []
-    budgets = [int(n_max)] * m if np.ndim(n_max) == 0 else [int(b) for b in n_max]  # type: ignore[arg-type]
+    n_max_arr = np.asarray(n_max)
+    budgets = [int(n_max_arr)] * m if n_max_arr.ndim == 0 else [int(b) for b in n_max_arr]
     if len(budgets) != m:
         raise ValueError("one n_max per pair is needed")
     if pairs is None:
@@ -513,7 +518,7 @@ def run_family(paths: Sequence[tuple[np.ndarray, np.ndarray]], n_max: int | Sequ
 
 
 def shaffer_adjust(p_values: Sequence[float], alpha: float, k: int,
-                   pairs: Sequence[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+                   pairs: Sequence[tuple[int, int]]) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.float64]]:
     """Shaffer's logically restricted step-down for batch p-values of all-pairs hypotheses.
 
     Ordered p-values p_(1) <= ... are tested in turn; with the set R of pairs rejected so far, the
@@ -562,18 +567,18 @@ class FamilySimulation:
     null: Null
     n_sessions: int
     seed: int
-    when: np.ndarray
-    side: np.ndarray
+    when: npt.NDArray[np.int64]
+    side: npt.NDArray[np.int64]
 
     @property
     def pairs(self) -> list[tuple[int, int]]:
         return list(combinations(range(len(self.p)), 2))
 
-    def _truth(self) -> np.ndarray:
+    def _truth(self) -> npt.NDArray[np.int64]:
         """+1 where a is truly better, -1 where b is, 0 where equal, per pair."""
         return np.array([int(np.sign(self.p[i] - self.p[j])) for i, j in self.pairs])
 
-    def _mean_se(self, x: np.ndarray) -> tuple[float, float]:
+    def _mean_se(self, x: npt.ArrayLike) -> tuple[float, float]:
         x = np.asarray(x, dtype=float)
         return float(x.mean()), float(x.std(ddof=1) / math.sqrt(len(x))) if len(x) > 1 else 0.0
 

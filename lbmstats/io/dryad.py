@@ -47,6 +47,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from lbmstats.errors import RolloutTableError
@@ -175,8 +176,8 @@ class _Record:
     method: str
     letters: str
     metric: str  # "success" or "task_completion"
-    success: np.ndarray  # bool per rollout
-    completion: np.ndarray | None  # float per rollout (schemas C/D)
+    success: npt.NDArray[np.bool_]  # bool per rollout
+    completion: npt.NDArray[np.float64] | None  # float per rollout (schemas C/D)
     n_milestones: int | None
     published_mean: float
 
@@ -227,7 +228,7 @@ class _Row:
             raise self.fail("empty array (no rollouts)", column)
         return [item.strip() for item in body.split(",")]
 
-    def bools(self, column: str) -> np.ndarray:
+    def bools(self, column: str) -> npt.NDArray[np.bool_]:
         items = self.array(column)
         out = np.empty(len(items), dtype=bool)
         for i, item in enumerate(items):
@@ -239,7 +240,7 @@ class _Row:
                 raise self.fail(f"item {i} is '{_short(item)}', not True or False", column)
         return out
 
-    def floats(self, column: str) -> np.ndarray:
+    def floats(self, column: str) -> npt.NDArray[np.float64]:
         items = self.array(column)
         out = np.empty(len(items), dtype=float)
         for i, item in enumerate(items):
@@ -253,7 +254,7 @@ def _short(s: str, limit: int = 40) -> str:
     return s if len(s) <= limit else s[:limit] + "..."
 
 
-def _exact_levels(bins: np.ndarray, row: _Row, column: str) -> np.ndarray:
+def _exact_levels(bins: npt.NDArray[np.float64], row: _Row, column: str) -> npt.NDArray[np.float64]:
     """Exact rational values of published (rounded) milestone levels, as floats.
 
     Each level must be within 1e-6 of a fraction k/d with d <= 1000; the published bins are
@@ -268,7 +269,7 @@ def _exact_levels(bins: np.ndarray, row: _Row, column: str) -> np.ndarray:
     return out
 
 
-def _snap(values: np.ndarray, levels: np.ndarray, row: _Row, column: str) -> np.ndarray:
+def _snap(values: npt.NDArray[np.float64], levels: npt.NDArray[np.float64], row: _Row, column: str) -> npt.NDArray[np.float64]:
     """Replace each value by the nearest level; reject values that are not a rounding of one."""
     right = np.clip(np.searchsorted(levels, values), 0, levels.size - 1)
     left = np.clip(right - 1, 0, levels.size - 1)
@@ -339,7 +340,7 @@ def _parse_record(r: _Row, schema: str) -> _Record:
                    completion == 1.0, completion, n_milestones, avg)
 
 
-def _records(path: str | os.PathLike) -> Iterator[_Record]:
+def _records(path: str | os.PathLike[str]) -> Iterator[_Record]:
     source = str(path)
     with open_csv(path) as f:
         reader = csv.reader(f, strict=True)
@@ -348,7 +349,7 @@ def _records(path: str | os.PathLike) -> Iterator[_Record]:
         except StopIteration:
             raise RolloutTableError(source, "empty file (no header)") from None
         schema = _schema_of(source, header)
-        seen: dict[tuple, int] = {}
+        seen: dict[tuple[str, float | None, str, str], int] = {}
         count = 0
         for row_no, fields in enumerate(reader, start=1):
             line = reader.line_num
@@ -381,7 +382,7 @@ def _schema_of(source: str, header: tuple[str, ...]) -> str:
                             row=None, line=None)
 
 
-def _load(path: str | os.PathLike) -> list[_Record]:
+def _load(path: str | os.PathLike[str]) -> list[_Record]:
     """All validated records of a file, in file order."""
     return list(_records(path))
 
@@ -399,7 +400,7 @@ def _pooled_only_panels(recs: list[_Record]) -> set[tuple[str, float | None]]:
     return {k for k, v in has_tasks.items() if not v}
 
 
-def read_dryad(path: str | os.PathLike) -> pd.DataFrame:
+def read_dryad(path: str | os.PathLike[str]) -> pd.DataFrame:
     """The rollouts of one Dryad CSV (schemas A-D) as a rollout table, one row per rollout.
 
     Columns: policy, task, trial, success, condition, domain, seen, panel, status ("ok"), plus
@@ -445,7 +446,7 @@ def read_dryad(path: str | os.PathLike) -> pd.DataFrame:
     return df
 
 
-def published_letters(path: str | os.PathLike) -> pd.DataFrame:
+def published_letters(path: str | os.PathLike[str]) -> pd.DataFrame:
     """The CLD letters printed in the paper, one row per published (panel, [fraction,] task, method).
 
     Columns: panel, task, method, letters, n (published rollouts), metric ("success" for schemas
@@ -484,7 +485,7 @@ def grouping(df: pd.DataFrame) -> list[str]:
     return keys
 
 
-def looks_like_dryad(path: str | os.PathLike) -> bool:
+def looks_like_dryad(path: str | os.PathLike[str]) -> bool:
     """Whether the file's first line is the header of a Dryad schema (A-E); never raises."""
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
