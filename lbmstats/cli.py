@@ -10,7 +10,6 @@ from typing import Optional
 import typer
 
 from lbmstats.errors import UserError
-from lbmstats.vocabulary import CORRECTIONS, METRIC_CHOICES, MODES, NULLS, SUCCESS_TESTS, TC_PRIOR_NAMES, choice_enum
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode=None,  # plain click help: wraps at 80 columns, never cuts option names
@@ -31,13 +30,43 @@ def _main(version: bool = typer.Option(False, "--version", callback=_version, is
     """Statistics-first evaluation of robot manipulation policies."""
 
 
-# the choices of the analysis options: lbmstats.vocabulary's words
-Metric = choice_enum("Metric", METRIC_CHOICES)
-Test = choice_enum("Test", SUCCESS_TESTS)
-Correction = choice_enum("Correction", CORRECTIONS)
-Null = choice_enum("Null", NULLS)
-TcPrior = choice_enum("TcPrior", TC_PRIOR_NAMES)
-Mode = choice_enum("Mode", MODES)
+# The choices of the analysis options: the words of lbmstats.vocabulary (METRIC_CHOICES,
+# SUCCESS_TESTS, CORRECTIONS, NULLS, TC_PRIOR_NAMES, MODES), spelled as classes so that mypy can
+# check them; tests/test_vocabulary.py checks that they are exactly the vocabulary's tuples.
+class Metric(str, Enum):
+    auto = "auto"
+    success = "success"
+    task_completion = "task_completion"
+    both = "both"
+
+
+class Test(str, Enum):
+    lai = "lai"
+    barnard = "barnard"
+    mcnemar = "mcnemar"
+
+
+class Correction(str, Enum):
+    bonferroni = "bonferroni"
+    holm = "holm"
+    shaffer = "shaffer"
+
+
+class Null(str, Enum):
+    independent = "independent"
+    discordant = "discordant"
+
+
+class TcPrior(str, Enum):
+    perks = "perks"
+    uniform = "uniform"
+    bootstrap = "bootstrap"
+
+
+class Mode(str, Enum):
+    strict = "strict"
+    per_direction = "per-direction"
+
 
 
 class Format(str, Enum):

@@ -127,7 +127,7 @@ class CompareSettings:
 
     metric: MetricChoice = "auto"
     alpha: float = 0.05
-    by: tuple[str, ...] | None = None
+    by: Sequence[str] | None = None  # kept as a tuple
     test: SuccessTest = "lai"
     correction: Correction | None = None
     mode: Mode = "strict"

@@ -74,7 +74,7 @@ import functools
 import math
 import sys
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Any, Final, cast
 
 import numpy as np
 from scipy import stats
@@ -885,14 +885,14 @@ def lai_boundary(n_max: int, alpha: float = 0.05, mode: Mode = "strict",
 # Validation
 # --------------------------------------------------------------------------------------------------
 def _check_params(n_max: Any, alpha: Any, mode: Any,
-                  null: Any = "independent") -> tuple[int, float, str, str]:
+                  null: Any = "independent") -> tuple[int, float, Mode, Null]:
     n = as_int(n_max, "n_max", minimum=1)
     a = as_number_in(alpha, "alpha", 0.0, 1.0, closed=False, must="a number with 0 < alpha < 1")
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if null not in NULLS:
         raise ValueError(f"null must be one of {NULLS}, got {null!r}")
-    return n, a, str(mode), str(null)
+    return n, a, cast(Mode, str(mode)), cast(Null, str(null))
 
 
 # the shared checks (lbmstats.validation), under the names this module uses

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from lbmstats.vocabulary import UNDECIDED, Correction, Decision, Interval, Metric, Mode, Null, PairTest
+from lbmstats.vocabulary import UNDECIDED, Decision, Interval, Metric, PairTest
 
 AGGREGATE_TASK = "*"
 
@@ -184,7 +184,7 @@ class Comparison:
 # --------------------------------------------------------------------------------------------------
 # What every output states: the assumptions behind its numbers (docs/compare.md, "What is assumed")
 # --------------------------------------------------------------------------------------------------
-NULLS: dict[Null, str] = {
+NULLS: dict[str, str] = {  # keys: vocabulary.NULLS
     "independent": ("equal success probability on every initial condition, and the two rollouts of a "
                     "pair independent given it; calibrated at the worst case p = 1/2, where a pair is "
                     "discordant with probability 1/2"),
@@ -192,11 +192,11 @@ NULLS: dict[Null, str] = {
                    "pair; calibrated as if every pair were discordant (a fair coin between the two "
                    "policies)"),
 }
-MODES: dict[Mode, str] = {
+MODES: dict[str, str] = {  # keys: vocabulary.MODES
     "strict": "strict: P(declare a>b) + P(declare b>a) <= the pair's level",
     "per-direction": "per-direction: each side <= the pair's level on its own, up to twice it in total",
 }
-CORRECTION_MEANINGS: dict[Correction, str] = {
+CORRECTION_MEANINGS: dict[str, str] = {  # keys: vocabulary.CORRECTIONS
     "bonferroni": "Bonferroni: each of the m pairs at alpha/m",
     "holm": ("Holm's sequentially rejective procedure over the m pairs: while u pairs are undecided each "
              "is tested at alpha/u, and a decided pair's level passes to the undecided ones"),
@@ -207,7 +207,7 @@ FAMILY = ("the m = k(k-1)/2 pairs of policies of one group (one task, or the agg
           "group's tasks, for one metric); groups are not corrected against each other")
 LETTERS = ("policies sharing a letter were not shown different at the family-wise alpha; a shared "
            "letter does not mean they are equivalent")
-BATCH_NULLS: dict[PairTest, str] = {
+BATCH_NULLS: dict[str, str] = {
     "barnard": "equal success probability, rollouts independent (Barnard's exact test, unpaired)",
     "mcnemar": ("a discordant pair equally likely to favour either policy, any dependence within a pair "
                 "(McNemar's exact test, paired)"),

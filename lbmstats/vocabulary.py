@@ -8,18 +8,18 @@ value is spelled in one place. The values are the strings of the JSON interface 
 ``Interval`` is the named ``(low, high)`` every credible or confidence interval of the core is
 returned as; it unpacks and indexes like the tuple it replaced.
 
-This module imports nothing heavy: the CLIs read their choices from it at start-up.
+This module imports nothing heavy. The CLIs spell their choices as str Enums (mypy checks them);
+tests/test_vocabulary.py checks that they are exactly these tuples.
 """
 
 from __future__ import annotations
 
-from enum import Enum
 from typing import Final, Literal, NamedTuple, get_args
 
 __all__ = [
     "A_BETTER", "B_BETTER", "BATCH_CORRECTIONS", "CORRECTIONS", "DECISIONS", "DEFAULT_TC_PRIOR",
     "INTERVAL_KINDS", "METRICS", "METRIC_CHOICES", "MODES", "NULLS", "PAIR_TESTS", "SUCCESS_TESTS",
-    "TC_PRIOR_NAMES", "UNDECIDED", "BatchCorrection", "choice_enum", "Correction", "Decision", "Interval",
+    "TC_PRIOR_NAMES", "UNDECIDED", "BatchCorrection", "Correction", "Decision", "Interval",
     "IntervalKind", "Metric", "MetricChoice", "Mode", "Null", "PairTest", "SuccessTest", "TcPriorName",
 ]
 
@@ -80,8 +80,3 @@ class Interval(NamedTuple):
     low: float
     high: float
 
-
-def choice_enum(name: str, values: tuple[str, ...]) -> type[Enum]:
-    """The str Enum a typer option offers as its choices: one member per value, named after it
-    ('-' read as '_'), so that a CLI spells no value of its own."""
-    return Enum(name, [(v.replace("-", "_"), v) for v in values], type=str)  # type: ignore[return-value]

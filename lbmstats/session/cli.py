@@ -21,7 +21,6 @@ import typer
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.parse import outcome_contradiction
-from lbmstats.vocabulary import CORRECTIONS, choice_enum
 
 
 class OutFormat(str, Enum):
@@ -29,7 +28,10 @@ class OutFormat(str, Enum):
     json = "json"
 
 
-SessionCorrection = choice_enum("SessionCorrection", CORRECTIONS)
+class SessionCorrection(str, Enum):  # vocabulary.CORRECTIONS (tests/test_vocabulary.py checks it)
+    bonferroni = "bonferroni"
+    holm = "holm"
+    shaffer = "shaffer"
 
 
 class FailStatus(str, Enum):

@@ -27,6 +27,7 @@ from lbmstats.session import integrity
 from lbmstats.session.errors import SessionError
 from lbmstats.session.integrity import CODE_DIGITS, CODE_LETTERS, all_codes, draw_codes_and_orders  # noqa: F401
 from lbmstats.session.store import create_session, utc_now
+from lbmstats.vocabulary import Correction, Mode
 
 MAX_POLICIES = 20
 
@@ -105,7 +106,7 @@ def bonferroni_alpha(alpha: float, k: int) -> float:
 def make_plan(path: str | os.PathLike, policies: Sequence[str], task: str, n_bundles: int,
               alpha: float = 0.05, rubric: Sequence[str] | None = None,
               initial_conditions: Sequence[str] | None = None, condition: str = "nominal",
-              mode: str = "strict", correction: str = "bonferroni", key_path: str | os.PathLike | None = None,
+              mode: Mode = "strict", correction: Correction = "bonferroni", key_path: str | os.PathLike | None = None,
               secret: bytes | None = None) -> dict[str, Any]:
     """Create the session file and the key file; returns the (JSON-able) plan values stored.
 
