@@ -17,7 +17,9 @@ from scipy import stats
 from statsmodels.stats.contingency_tables import mcnemar
 from statsmodels.stats.multitest import multipletests
 
-CORRECTIONS = ("bonferroni", "holm")
+from lbmstats.vocabulary import BATCH_CORRECTIONS, BatchCorrection
+
+CORRECTIONS = BATCH_CORRECTIONS  # the corrections multipletests applies here (shaffer: sequential_family)
 
 
 def welch_p(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
@@ -62,7 +64,7 @@ def mcnemar_p(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
     return float(mcnemar(table, exact=True).pvalue)
 
 
-def adjust(p_values: list[float], alpha: float, method: str = "bonferroni") -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.float64]]:
+def adjust(p_values: list[float], alpha: float, method: BatchCorrection = "bonferroni") -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.float64]]:
     """Family-wise error control over one group's pairs: (reject, adjusted p-values)."""
     if method not in CORRECTIONS:
         raise ValueError(f"unknown correction '{method}' (use {' or '.join(CORRECTIONS)})")

@@ -61,6 +61,7 @@ import numpy as np
 import numpy.typing as npt
 
 from lbmstats.multiplicity import bonferroni_level
+from lbmstats.vocabulary import A_BETTER, B_BETTER, CORRECTIONS, UNDECIDED, Correction, Decision, Mode, Null
 
 __all__ = [
     "FAMILY_CORRECTIONS",
@@ -77,9 +78,8 @@ __all__ = [
     "shaffer_bound",
 ]
 
-FAMILY_CORRECTIONS: Final = ("bonferroni", "holm", "shaffer")
+FAMILY_CORRECTIONS: Final = CORRECTIONS  # every correction of lbmstats.vocabulary runs sequentially
 MAX_SHAFFER_POLICIES: Final = 9  # Bell(9) = 21147 set partitions
-UNDECIDED: Final = "undecided"
 NEVER: Final = np.iinfo(np.int64).max
 
 
@@ -101,9 +101,9 @@ class Ladder:
     n_max: int
     alpha: float
     m: int
-    mode: str
-    null: str
-    correction: str
+    mode: Mode
+    null: Null
+    correction: Correction
     levels: tuple[float, ...]
     boundaries: npt.NDArray[np.int64]  # (L, n_max), read-only
     errors: tuple[float, ...]
@@ -114,7 +114,7 @@ class Ladder:
         return len(self.levels)
 
     @classmethod
-    def frozen(cls, boundary: npt.ArrayLike, alpha: float, m: int, mode: str, null: str,
+    def frozen(cls, boundary: npt.ArrayLike, alpha: float, m: int, mode: Mode, null: Null,
                type_one_error: float) -> "Ladder":
         """A one-level (Bonferroni) ladder from a boundary frozen elsewhere (a session plan)."""
         b = np.asarray(boundary, dtype=np.int64)[None, :].copy()
@@ -134,7 +134,7 @@ def _union(b1: npt.NDArray[np.int64], b2: npt.NDArray[np.int64]) -> npt.NDArray[
     return np.where(both, np.minimum(b1, b2), np.maximum(b1, b2)).astype(np.int64)
 
 
-def _error(boundary: npt.NDArray[np.int64], mode: str, null: str) -> float:
+def _error(boundary: npt.NDArray[np.int64], mode: Mode, null: Null) -> float:
     from lbmstats.lai import type_one_error_for_boundary
 
     pa, pb = type_one_error_for_boundary(boundary, null)
@@ -148,8 +148,8 @@ def _contains(big: npt.NDArray[np.int64], small: npt.NDArray[np.int64]) -> bool:
 
 
 @functools.lru_cache(maxsize=128)
-def ladder(n_max: int, alpha: float, m: int, correction: str = "holm", mode: str = "strict",
-           null: str = "independent") -> Ladder:
+def ladder(n_max: int, alpha: float, m: int, correction: Correction = "holm", mode: Mode = "strict",
+           null: Null = "independent") -> Ladder:
     """The nested ladder of Lai boundaries for a family of ``m`` pairs (see the module docstring)."""
     from lbmstats.lai import boundary_for_c, calibrate
 
@@ -356,7 +356,7 @@ def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> npt.NDArr
     return out
 
 
-def level_index_fn(correction: str, m: int, k: int | None = None,
+def level_index_fn(correction: Correction, m: int, k: int | None = None,
                    pairs: Sequence[tuple[int, int]] | None = None) -> Callable[[npt.NDArray[np.bool_]], npt.NDArray[np.int64]]:
     """divisor(decided) -> j: the current level alpha/j of a family, for decided masks (S, m)."""
     if correction == "bonferroni":
@@ -377,13 +377,13 @@ def level_index_fn(correction: str, m: int, k: int | None = None,
     raise ValueError(f"correction must be one of {FAMILY_CORRECTIONS}, got {correction!r}")
 
 
-def _row_of(divisor: npt.NDArray[np.int64], m: int, correction: str) -> npt.NDArray[np.int64]:
+def _row_of(divisor: npt.NDArray[np.int64], m: int, correction: Correction) -> npt.NDArray[np.int64]:
     if correction == "bonferroni":
         return np.zeros_like(divisor)
     return m - np.clip(divisor, 1, m)
 
 
-def decide_family(tau: npt.NDArray[np.int64], side: npt.NDArray[np.int64], m: int, correction: str,
+def decide_family(tau: npt.NDArray[np.int64], side: npt.NDArray[np.int64], m: int, correction: Correction,
                   divisor: Callable[[npt.NDArray[np.bool_]], npt.NDArray[np.int64]]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """The sequentially rejective procedure for S families at once, on a common clock.
 
@@ -437,7 +437,7 @@ class FamilyPairOutcome:
     one), k*(n) for n = 1..n_max.
     """
 
-    decision: str
+    decision: Decision
     stopped_at: int | None
     n_pairs: int
     n_discordant: int
@@ -448,7 +448,7 @@ class FamilyPairOutcome:
 
 
 def run_family(paths: Sequence[tuple[npt.ArrayLike, npt.ArrayLike]], n_max: int | Sequence[int], alpha: float,
-               correction: str = "holm", mode: str = "strict", null: str = "independent",
+               correction: Correction = "holm", mode: Mode = "strict", null: Null = "independent",
                clocks: Sequence[npt.ArrayLike] | None = None, k: int | None = None,
                pairs: Sequence[tuple[int, int]] | None = None,
                ladders: Sequence[Ladder] | None = None) -> list[FamilyPairOutcome]:
@@ -508,7 +508,7 @@ def run_family(paths: Sequence[tuple[npt.ArrayLike, npt.ArrayLike]], n_max: int 
             n_used, decision, stopped = len(xa), UNDECIDED, None
         else:
             n_used = int(np.searchsorted(clock, when[p], side="right"))
-            decision, stopped = ("a>b" if dside[p] > 0 else "b>a"), n_used
+            decision, stopped = (A_BETTER if dside[p] > 0 else B_BETTER), n_used
         disc = xa[:n_used] != xb[:n_used]
         wa = int(np.sum(disc & xa[:n_used]))
         nd = int(disc.sum())
@@ -562,9 +562,9 @@ class FamilySimulation:
     p: tuple[float, ...]
     n_max: int
     alpha: float
-    correction: str
-    mode: str
-    null: str
+    correction: Correction
+    mode: Mode
+    null: Null
     n_sessions: int
     seed: int
     when: npt.NDArray[np.int64]
@@ -621,8 +621,8 @@ class FamilySimulation:
         return out
 
 
-def simulate_family(p: Sequence[float], n_max: int, alpha: float = 0.05, correction: str = "holm",
-                    mode: str = "strict", null: str = "independent", n_sessions: int = 10000,
+def simulate_family(p: Sequence[float], n_max: int, alpha: float = 0.05, correction: Correction = "holm",
+                    mode: Mode = "strict", null: Null = "independent", n_sessions: int = 10000,
                     seed: int = 0, chunk: int = 5000) -> FamilySimulation:
     """Seeded simulation of whole sessions: k = len(p) policies, independent Bernoulli(p_i)
     outcomes per bundle, every pair's Lai test under ``correction`` (the same ladder and decision

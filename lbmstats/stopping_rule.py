@@ -9,14 +9,13 @@ starts fast.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
-# the decisions, as lbmstats.lai exports them (a>b: the first policy is better)
-A_BETTER = "a>b"
-B_BETTER = "b>a"
-UNDECIDED = "undecided"
+from lbmstats.vocabulary import A_BETTER, B_BETTER, UNDECIDED, Decision
 
 
-def first_crossing(a: np.ndarray, b: np.ndarray, boundary: np.ndarray) -> tuple[int | None, str, int, int]:
+def first_crossing(a: npt.NDArray[np.bool_], b: npt.NDArray[np.bool_],
+                   boundary: npt.ArrayLike) -> tuple[int | None, Decision, int, int]:
     """Lai's stopping rule on one path of paired outcomes: the one implementation.
 
     Pair i is discordant when a[i] != b[i]; after the n-th discordant pair, with w wins for one

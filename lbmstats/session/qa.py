@@ -26,6 +26,7 @@ import pandas as pd
 from scipy import stats
 
 from lbmstats.session.errors import SessionError
+from lbmstats.vocabulary import Interval
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -39,7 +40,7 @@ class Kappa:
 
     kappa: float | None  # None when chance agreement is 1 (both raters constant and equal)
     se: float | None
-    interval: tuple[float, float] | None
+    interval: Interval | None
     observed_agreement: float
     chance_agreement: float
     n: int
@@ -77,7 +78,7 @@ def cohens_kappa(x: Sequence[bool] | npt.NDArray[np.bool_], y: Sequence[bool] | 
     var = (diag + off - (k - pe * (1 - k)) ** 2) / (n * (1 - pe) ** 2)
     se = math.sqrt(max(var, 0.0))
     z = stats.norm.ppf(0.5 + level / 2)
-    return Kappa(float(k), se, (max(-1.0, k - z * se), min(1.0, k + z * se)), po, pe, n)
+    return Kappa(float(k), se, Interval(max(-1.0, k - z * se), min(1.0, k + z * se)), po, pe, n)
 
 
 @dataclass(frozen=True)
@@ -86,7 +87,7 @@ class Rate:
 
     discrepant: int
     n: int
-    interval: tuple[float, float] | None
+    interval: Interval | None
 
     @property
     def rate(self) -> float | None:
@@ -101,7 +102,7 @@ def _rate(d: int, n: int, level: float) -> Rate:
     if n == 0:
         return Rate(0, 0, None)
     ci = stats.binomtest(d, n).proportion_ci(confidence_level=level, method="exact")
-    return Rate(d, n, (float(ci.low), float(ci.high)))
+    return Rate(d, n, Interval(float(ci.low), float(ci.high)))
 
 
 @dataclass(frozen=True)

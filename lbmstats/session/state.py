@@ -29,7 +29,8 @@ import numpy.typing as npt
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.model import Entry, Plan
-from lbmstats.stopping_rule import A_BETTER, UNDECIDED, first_crossing
+from lbmstats.stopping_rule import first_crossing
+from lbmstats.vocabulary import A_BETTER, B_BETTER, UNDECIDED, Decision
 
 if TYPE_CHECKING:
     from lbmstats.sequential_family import FamilyPairOutcome
@@ -39,7 +40,7 @@ if TYPE_CHECKING:
 class PairOutcome:
     """The sequential test of one pair of blind codes on the first `n_pairs` counted bundles."""
 
-    decision: str  # "a>b", "b>a" or "undecided"
+    decision: Decision
     stopped_at: int | None  # bundle (1-based, within the counted prefix) at which it stopped
     n_pairs: int  # paired observations used: stopped_at if decided, else all available
     n_discordant: int
@@ -103,11 +104,11 @@ class PairState:
 
     @property
     def winner(self) -> str | None:
-        return {"a>b": self.a, "b>a": self.b}.get(self.outcome.decision)
+        return {A_BETTER: self.a, B_BETTER: self.b}.get(self.outcome.decision)
 
     @property
     def loser(self) -> str | None:
-        return {"a>b": self.b, "b>a": self.a}.get(self.outcome.decision)
+        return {A_BETTER: self.b, B_BETTER: self.a}.get(self.outcome.decision)
 
 
 @dataclass(frozen=True)
