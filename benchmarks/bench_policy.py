@@ -19,8 +19,8 @@ import torch
 from lbmstats_policy.checkpoint import Checkpoint
 from lbmstats_policy.config import PRESETS, PolicyConfig
 from lbmstats_policy.data import BalancedSampler, build_source
-from lbmstats_policy.executor import DiffusionPolicy
 from lbmstats_policy.model import DiTNoisePredictor
+from lbmstats_policy.receding_horizon import DiffusionPolicy
 from lbmstats_policy.schedule import NoiseSchedule
 from lbmstats_policy.synthetic import INSTRUCTIONS, reach_dataset
 from lbmstats_policy.text import TextEncoder

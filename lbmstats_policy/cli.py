@@ -230,7 +230,7 @@ def _labels(ckpts: list[Path], labels: list[str]) -> list[str]:
 
 def _eval(ckpts, tasks, out, conditions, trials, seed, labels, executor, workers, inference_steps, source) -> None:  # noqa: ANN001
     from .checkpoint import load_checkpoint
-    from .executor import PolicyFactory
+    from .receding_horizon import CheckpointPolicyFactory
 
     if not ckpts:
         raise UserError("give at least one checkpoint")
@@ -257,7 +257,7 @@ def _eval(ckpts, tasks, out, conditions, trials, seed, labels, executor, workers
     text = TextEncoder()  # shared: MiniLM loads at most once, only for instructions no checkpoint has cached
     policies = {}
     for name, path in zip(names, ckpts):
-        fac = PolicyFactory(str(path), source=source, num_inference_steps=inference_steps)
+        fac = CheckpointPolicyFactory(str(path), source=source, num_inference_steps=inference_steps)
         policies[name] = fac.with_instructions(instructions, text=text)
     df = run_campaign(tasks, policies, conditions, trials, seed, executor=executor, workers=workers,
                       out=None, image_size=next(iter(sizes)) if sizes else None, cameras=cameras)

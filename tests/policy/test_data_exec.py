@@ -1,4 +1,4 @@
-"""Windows, low-motion filter, per-source normalisation, balanced sampling, executor indexing, training."""
+"""Windows, low-motion filter, per-source normalisation, balanced sampling, receding-horizon chunk indexing, training."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from lbmstats.action_observation import matrix_to_rot6d, rot6d_to_matrix
 from lbmstats_policy.checkpoint import SourceNormalizers, load_checkpoint, save_checkpoint
 from lbmstats_policy.config import PolicyConfig
 from lbmstats_policy.data import BalancedSampler, build_source, episode_state, first_motion_index
-from lbmstats_policy.executor import DiffusionPolicy, PolicyFactory
 from lbmstats_policy.normalizer import Normalizer
+from lbmstats_policy.receding_horizon import CheckpointPolicyFactory, DiffusionPolicy
 from lbmstats_policy.rotations import axis_angle_to_matrix
 from lbmstats_policy.synthetic import INSTRUCTIONS, proprio_of, reach_dataset, reach_episode
 from lbmstats_policy.text import TextEncoder
@@ -109,7 +109,7 @@ def test_balanced_sampler_weights() -> None:
         BalancedSampler([sa], {"a": -1.0}, seed=0)
 
 
-# ---------------------------------------------------------------- executor
+# ---------------------------------------------------------------- receding-horizon control
 def _tiny_cfg(**kw) -> PolicyConfig:
     base = dict(d_model=32, n_layers=2, n_heads=4, objects_dim=20, lang_proj_dim=8)
     base.update(kw)
@@ -123,7 +123,7 @@ def _trained(steps: int, tasks=("reach_0",), seed: int = 0, **kw):
     return eps, train(eps, _tiny_cfg(**kw), tcfg, text=_fake_text())
 
 
-def test_executor_chunk_indexing_on_a_scripted_chunk() -> None:
+def test_receding_horizon_chunk_indexing_on_a_scripted_chunk() -> None:
     _, res = _trained(steps=1)
     pol = DiffusionPolicy(res.checkpoint, text=_fake_text())
     windows = []
@@ -146,7 +146,7 @@ def test_executor_chunk_indexing_on_a_scripted_chunk() -> None:
     assert not pol.queue and not pol.history
 
 
-def test_executor_real_chunk_valid_and_seeded() -> None:
+def test_receding_horizon_real_chunk_valid_and_seeded() -> None:
     eps, res = _trained(steps=5)
     pol = DiffusionPolicy(res.checkpoint, text=_fake_text())
     obs = {"proprio": eps[0].obs["proprio"][0], "objects": eps[0].obs["objects"][0]}
@@ -193,7 +193,7 @@ def test_training_reduces_loss_learns_denoiser_and_roundtrips(tmp_path) -> None:
     assert fvu < 0.3, float(fvu)
     # save -> pickled factory -> policy runs and gives valid actions
     path = save_checkpoint(ck, tmp_path / "p.safetensors")
-    pol = pickle.loads(pickle.dumps(PolicyFactory(str(path))))()
+    pol = pickle.loads(pickle.dumps(CheckpointPolicyFactory(str(path))))()
     pol.reset(INSTRUCTIONS["reach_0"], seed=0)
     a = pol.act({"proprio": eps[0].obs["proprio"][0], "objects": eps[0].obs["objects"][0]})
     assert a.shape == (20,) and np.isfinite(a).all()
@@ -239,7 +239,7 @@ def test_factories_sharing_an_encoder_embed_each_instruction_once(tmp_path) -> N
         paths.append(str(save_checkpoint(res.checkpoint, tmp_path / f"p{seed}.safetensors")))
     shared = CountingText({INSTRUCTIONS["reach_0"]: np.zeros(384, np.float32)})  # a stale shared entry
     new = ["a paraphrase no checkpoint has seen", INSTRUCTIONS["reach_0"]]
-    facs = [PolicyFactory(p).with_instructions(new, text=shared) for p in paths]
+    facs = [CheckpointPolicyFactory(p).with_instructions(new, text=shared) for p in paths]
     assert calls == [["a paraphrase no checkpoint has seen"]]  # the known instruction came from the cache
     assert all(set(new) <= set(f.lang) for f in facs)
     for f, p in zip(facs, paths):  # each checkpoint keeps its own embedding of its own instruction

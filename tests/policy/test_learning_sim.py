@@ -16,7 +16,7 @@ pytest.importorskip("lbmstats_sim")
 
 from lbmstats_policy.checkpoint import save_checkpoint  # noqa: E402
 from lbmstats_policy.config import PolicyConfig  # noqa: E402
-from lbmstats_policy.executor import PolicyFactory  # noqa: E402
+from lbmstats_policy.receding_horizon import CheckpointPolicyFactory  # noqa: E402
 from lbmstats_policy.train import TrainConfig, train  # noqa: E402
 
 TASK = "mug_on_coaster"
@@ -55,7 +55,7 @@ def test_state_policy_learns_sim_task(expert_demos, tmp_path) -> None:
                                                threads=1, seed=0))
     assert np.mean(res.losses[-100:]) < 0.5 * np.mean(res.losses[:100])
     ck = save_checkpoint(res.checkpoint, tmp_path / "state.safetensors")
-    df = run_campaign([TASK], {"dit": PolicyFactory(str(ck))}, ["nominal"], CI_TRIALS, 7, executor="serial",
+    df = run_campaign([TASK], {"dit": CheckpointPolicyFactory(str(ck))}, ["nominal"], CI_TRIALS, 7, executor="serial",
                       progress=False)
     assert (df["status"] == "ok").all()
     # counted in milestones (integers): a mean of k/3 values is not exact in floats (15/60 gave 0.2499...)
@@ -108,7 +108,7 @@ def test_full_state_policy_reaches_70_percent(tmp_path) -> None:
     cfg = PolicyConfig(objects_dim=eps[0].obs["objects"].shape[1])
     res = train(eps, cfg, TrainConfig(steps=3000, batch_size=64, lr=1e-3, warmup_steps=100, threads=1, seed=0))
     ck = save_checkpoint(res.checkpoint, tmp_path / "state.safetensors")
-    df = run_campaign([TASK], {"dit": PolicyFactory(str(ck))}, ["nominal"], 100, 0, executor="serial",
+    df = run_campaign([TASK], {"dit": CheckpointPolicyFactory(str(ck))}, ["nominal"], 100, 0, executor="serial",
                       progress=False)
     assert df["success"].mean() >= 0.70, df["success"].mean()
 
@@ -140,8 +140,8 @@ def test_language_steers_a_two_task_policy(tmp_path) -> None:
     cfg = PolicyConfig(objects_dim=eps[0].obs["objects"].shape[1])
     res = train(eps, cfg, TrainConfig(steps=10000, batch_size=64, lr=1e-3, warmup_steps=100, threads=2, seed=0))
     ck = save_checkpoint(res.checkpoint, tmp_path / "lang.safetensors")
-    policies = {"dit": PolicyFactory(str(ck))}
-    policies.update({f"dit_src_{t}": PolicyFactory(str(ck), source=t) for t in tasks})
+    policies = {"dit": CheckpointPolicyFactory(str(ck))}
+    policies.update({f"dit_src_{t}": CheckpointPolicyFactory(str(ck), source=t) for t in tasks})
     df = run_campaign(list(tasks), policies, ["nominal"], trials, 0, executor="process", progress=False)
     seeds = df.pivot_table(index="trial", columns=["policy", "task"], values="seed", aggfunc="first")
     assert (seeds.nunique(axis=1) == 1).all()  # same initial condition for every policy and instruction

@@ -1,4 +1,6 @@
-"""Receding-horizon executor: the trained DiT as a `lbmstats_sim.policy.Policy`.
+"""Receding-horizon control: the trained DiT run as a `lbmstats_sim.policy.Policy`.
+
+(Not an *executor*: that word names the campaign runners of `lbmstats_sim.executors`.)
 
 At control step t (10 Hz) with an empty action queue the policy denoises a chunk
 â_t .. â_{t+15} from the observations at t-1 and t (at t = 0 the first observation is
@@ -146,8 +148,11 @@ def _cached_checkpoint(path: str, mtime_ns: int) -> Checkpoint:
 
 
 @dataclass
-class PolicyFactory:
-    """Picklable zero-argument factory (for campaign process pools / Ray workers).
+class CheckpointPolicyFactory:
+    """A `lbmstats_sim.policy.PolicyFactory` for one checkpoint: picklable, zero-argument.
+
+    Calling it builds a `DiffusionPolicy` from the checkpoint at `path` (for campaign process pools
+    and Ray workers, which build their own instances).
 
     `lang` carries precomputed embeddings of instructions the checkpoint has not seen
     (e.g. paraphrases), so workers need not load the text encoder.
@@ -162,7 +167,7 @@ class PolicyFactory:
     def __post_init__(self) -> None:
         self.path = os.fspath(Path(self.path).resolve())
 
-    def with_instructions(self, instructions: Sequence[str], text: TextEncoder | None = None) -> "PolicyFactory":
+    def with_instructions(self, instructions: Sequence[str], text: TextEncoder | None = None) -> "CheckpointPolicyFactory":
         """Precompute embeddings of `instructions` here (once) and carry them to the workers.
 
         `text`: an encoder to share between factories, so MiniLM loads at most once per process."""
