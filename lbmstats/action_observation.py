@@ -30,6 +30,7 @@ Degenerate input (the one rule, shared by the torch helper of lbmstats_policy):
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 
@@ -121,6 +122,51 @@ def objects_passthrough_mask(dim: int) -> np.ndarray:
         m[o + SLOT_ROT.start:o + SLOT_ROT.stop] = True
         m[o + SLOT_PRESENT] = True
     return m
+
+
+# ----------------------------------------------------------------- camera images
+IMAGE_SIZE_MIN, IMAGE_SIZE_MAX = 8, 2048
+_IMAGE_SIZE_RE = re.compile(r"\s*([0-9]{1,6})\s*[xX]\s*([0-9]{1,6})\s*")
+
+
+def parse_image_size(text: str, option: str = "--image-size") -> tuple[int, int]:
+    """Read a command-line image size, written ``WxH`` (width x height in pixels), as ``(H, W)``.
+
+    The one reading of `--image-size` (and `lbmstats-sim render --size`) in every CLI: text is
+    width first, like a screen resolution ("320x240" is 320 wide, 240 high), while everything
+    inside the code (`image_size` arguments, checkpoint configs, the ``images/<camera>`` arrays of
+    shape (H, W, 3)) is height first. Convert here, at the command-line boundary, and nowhere else.
+
+    Parameters
+    ----------
+    text : str
+        ``"WxH"``, e.g. ``"128x96"`` (case-insensitive ``x``, surrounding blanks allowed).
+    option : str
+        The option's name, for the error message.
+
+    Returns
+    -------
+    tuple[int, int]
+        ``(height, width)``, each in IMAGE_SIZE_MIN..IMAGE_SIZE_MAX.
+
+    Raises
+    ------
+    ValueError
+        One line naming the option, the value and the expected form.
+    """
+    m = _IMAGE_SIZE_RE.fullmatch(str(text))
+    if m is None:
+        raise ValueError(f"{option} expects WxH (width x height in pixels, e.g. 128x96), got {text!r}")
+    w, h = int(m.group(1)), int(m.group(2))
+    if not (IMAGE_SIZE_MIN <= w <= IMAGE_SIZE_MAX and IMAGE_SIZE_MIN <= h <= IMAGE_SIZE_MAX):
+        raise ValueError(f"{option} {text!r}: width and height must be in {IMAGE_SIZE_MIN}..{IMAGE_SIZE_MAX} pixels")
+    return h, w
+
+
+def format_image_size(size: tuple[int, int]) -> str:
+    """``(H, W)`` as the command line writes it, ``"WxH"`` (the inverse of `parse_image_size`)."""
+    h, w = size
+    return f"{w}x{h}"
 
 
 # ----------------------------------------------------------------- rot6d

@@ -57,15 +57,15 @@ def _parse_weights(values: Optional[list[str]]) -> dict[str, float]:
 
 
 def _parse_size(text: Optional[str]) -> Optional[tuple[int, int]]:
+    """The command line's WxH as the code's (H, W) (lbmstats.action_observation.parse_image_size)."""
+    from lbmstats.action_observation import parse_image_size
+
     if not text:
         return None
     try:
-        h, w = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise UserError(f"--image-size expects HxW (e.g. 64x64), got {text!r}") from None
-    if h <= 0 or w <= 0:
-        raise UserError(f"--image-size must be positive, got {text!r}")
-    return h, w
+        return parse_image_size(text, "--image-size")
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
 
 
 def _read_demos(paths: list[Path]):  # noqa: ANN202 - list of lbmstats_sim Episodes
@@ -103,7 +103,7 @@ def train(
     preset: Annotated[str, typer.Option(help="model size: small or paper")] = "small",
     objects: Annotated[bool, typer.Option("--objects/--no-objects", help="condition on privileged object state")] = True,
     cameras: Annotated[Optional[list[str]], typer.Option("--cameras", help="cameras to condition on (comma list)")] = None,
-    image_size: Annotated[Optional[str], typer.Option(help="HxW of the demos' images")] = None,
+    image_size: Annotated[Optional[str], typer.Option(help="WxH (width x height, pixels) of the demos' images; default: read from the demos")] = None,
     language: Annotated[bool, typer.Option("--language/--no-language")] = True,
     inference_steps: Annotated[int, typer.Option(min=1)] = 10,
     low_motion_filter: Annotated[bool, typer.Option("--low-motion-filter/--no-low-motion-filter")] = True,
@@ -155,6 +155,13 @@ def _train(data, out, tasks, init, steps, batch_size, lr, warmup, seed, threads,
         if key not in episodes[0].obs:
             raise UserError(f"{data[0]}: demonstrations have no images for camera {cameras[0]!r}")
         image_size = tuple(episodes[0].obs[key].shape[1:3])
+    elif cameras and f"images/{cameras[0]}" in episodes[0].obs:  # the size evaluation renders must be the demos'
+        from lbmstats.action_observation import format_image_size
+
+        have = tuple(episodes[0].obs[f"images/{cameras[0]}"].shape[1:3])
+        if have != tuple(image_size):
+            raise UserError(f"--image-size {format_image_size(image_size)} (WxH), but the demos' {cameras[0]!r} "
+                            f"images are {format_image_size(have)}")
     cfg = PolicyConfig(objects_dim=objects_dim, cameras=tuple(cameras), image_size=image_size or (64, 64),
                        use_language=language, num_inference_steps=inference_steps, parametrization=parametrization,
                        **PRESETS[preset])
@@ -243,7 +250,10 @@ def _eval(ckpts, tasks, out, conditions, trials, seed, labels, executor, workers
             raise UserError(f"--source {source!r} is not in {path} (has {sorted(ck.normalizers)})")
     sizes = {tuple(ck.config.image_size) for ck in loaded if ck.config.cameras}
     if len(sizes) > 1:
-        raise UserError(f"the checkpoints expect different image sizes {sorted(sizes)}; evaluate them separately")
+        from lbmstats.action_observation import format_image_size
+
+        raise UserError(f"the checkpoints expect different image sizes (WxH) "
+                        f"{', '.join(map(format_image_size, sorted(sizes)))}; evaluate them separately")
     cameras = tuple(dict.fromkeys(cam for ck in loaded for cam in ck.config.cameras))
     try:
         from lbmstats_sim.campaign import run_campaign

@@ -52,16 +52,16 @@ def _split_specs(values: list[str], kind: str) -> list[str]:
     return out
 
 
-def _size(text: str | None) -> tuple[int, int] | None:
+def _size(text: str | None, option: str = "--image-size") -> tuple[int, int] | None:
+    """The command line's WxH as the code's (H, W) (lbmstats.action_observation.parse_image_size)."""
+    from lbmstats.action_observation import parse_image_size
+
     if text is None:
         return None
     try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise UsageError(f"--image-size must look like 128x128, got {text!r}") from None
-    if not (8 <= w <= 2048 and 8 <= h <= 2048):
-        raise UsageError(f"--image-size {text!r} out of range 8..2048")
-    return (h, w)
+        return parse_image_size(text, option)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
 
 
 MENAGERIE_HELP = ("local mujoco_menagerie checkout: draw the FR3 arms with its meshes (visual only; "
@@ -112,7 +112,7 @@ def run(
     out: str = typer.Option(..., "--out", "-o", help="output rollout table (.parquet)"),
     executor: str = typer.Option("process", "--executor", "-e", help="serial, process or ray"),
     workers: int | None = typer.Option(None, "--workers", "-w", help="workers (default: all cores)"),
-    image_size: str | None = typer.Option(None, "--image-size", help="WxH of rendered cameras, e.g. 128x128"),
+    image_size: str | None = typer.Option(None, "--image-size", help="WxH (width x height, pixels) of rendered cameras, e.g. 128x96"),
     cameras: list[str] = typer.Option([], "--cameras", help="cameras to render each step (slower)"),
     chunk_size: int = typer.Option(10, "--chunk-size", help="trials per resumable chunk"),
     predicates: bool = typer.Option(False, "--predicates", help="also write <out stem>.predicates.parquet "
@@ -216,7 +216,7 @@ def render(
     condition: str = typer.Option("nominal", "--condition", "-c"),
     out: str = typer.Option(..., "--out", "-o", help="PNG file"),
     cameras: list[str] = typer.Option(["scene_left", "scene_right"], "--cameras"),
-    size: str = typer.Option("320x240", "--size", help="WxH per camera image"),
+    size: str = typer.Option("320x240", "--size", help="WxH (width x height, pixels) per camera image"),
     menagerie: str | None = typer.Option(None, "--menagerie", help=MENAGERIE_HELP),
 ) -> None:
     """Picture of an initial condition: nominal row, then the condition's row if it is not nominal."""
@@ -237,7 +237,7 @@ def render(
     if not out.lower().endswith(".png"):
         raise UsageError(f"--out must end with .png, got {out!r}")
     _use_menagerie(menagerie)
-    img = initial_condition_image(task, seed, condition, cams, _size(size))  # type: ignore[arg-type]
+    img = initial_condition_image(task, seed, condition, cams, _size(size, "--size"))  # type: ignore[arg-type]
     write_png(out, img)
     typer.echo(f"wrote {out} ({img.shape[1]}x{img.shape[0]})")
 
@@ -250,7 +250,8 @@ def demos(
     policy: str = typer.Option("expert", "--policy", "-p"),
     out: str = typer.Option(..., "--out", "-o", help="episodes file (.parquet)"),
     condition: str = typer.Option("nominal", "--condition", "-c"),
-    image_size: str | None = typer.Option(None, "--image-size"),
+    image_size: str | None = typer.Option(None, "--image-size", help="WxH (width x height, pixels) of the "
+                                          "recorded camera images (default 128x128 with --cameras)"),
     cameras: list[str] = typer.Option([], "--cameras"),
 ) -> None:
     """Record demonstration episodes (docs/sim.md describes the file format)."""

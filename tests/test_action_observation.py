@@ -99,3 +99,20 @@ def test_single_vector_fast_path_equals_the_batched_decoder() -> None:
     for bad in v[:4]:
         with pytest.raises(ao.DegenerateRotationError):
             ao.rot6d_to_matrix(bad)
+
+
+# ----------------------------------------------------------------- --image-size (one reading in every CLI)
+@pytest.mark.parametrize("text, hw", [("128x96", (96, 128)), ("320X240", (240, 320)), (" 64 x 8 ", (8, 64)),
+                                      ("2048x2048", (2048, 2048))])
+def test_image_size_is_width_by_height_returned_height_first(text: str, hw: tuple[int, int]) -> None:
+    assert ao.parse_image_size(text) == hw
+    assert ao.parse_image_size(ao.format_image_size(hw)) == hw  # format is the inverse
+
+
+@pytest.mark.parametrize("text, msg", [("64", "expects WxH"), ("64x", "expects WxH"), ("64x48x3", "expects WxH"),
+                                       ("-8x8", "expects WxH"), ("1_0x10", "expects WxH"), ("a x b", "expects WxH"),
+                                       ("4x64", "8..2048"), ("64x4096", "8..2048"), ("0x0", "8..2048")])
+def test_bad_image_size_is_one_line_naming_the_option(text: str, msg: str) -> None:
+    with pytest.raises(ValueError, match=msg) as e:
+        ao.parse_image_size(text, "--size")
+    assert str(e.value).startswith("--size") and repr(text) in str(e.value) and "\n" not in str(e.value)

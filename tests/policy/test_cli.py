@@ -44,6 +44,31 @@ def test_train_errors_are_one_line(tmp_path, demos) -> None:
     assert "scene_left" in err
 
 
+def test_image_size_is_width_by_height_like_the_sim(tmp_path, demos) -> None:
+    """`--image-size` is WxH in lbmstats-policy as in lbmstats-sim; the checkpoint keeps (H, W)."""
+    import numpy as np
+
+    demos_mod = pytest.importorskip("lbmstats_sim.demos")
+    eps = reach_dataset(("reach_0",), n=2, seed=0)
+    for e in eps:  # 24 high, 32 wide
+        e.obs["images/scene_left"] = np.zeros((len(e.actions), 24, 32, 3), np.uint8)
+    cams = tmp_path / "cams.parquet"
+    demos_mod.write_episodes(cams, eps)
+    base = ["--data", str(cams), "--cameras", "scene_left", "--steps", "1", "--batch-size", "4", "--threads", "1",
+            "--no-low-motion-filter", "--no-language"]
+    err = _one_line_error(runner.invoke(app, ["train", "-o", str(tmp_path / "a.safetensors"), *base,
+                                              "--image-size", "24x32"]))
+    assert "--image-size 24x32 (WxH)" in err and "images are 32x24" in err
+    err = _one_line_error(runner.invoke(app, ["train", "-o", str(tmp_path / "b.safetensors"), *base,
+                                              "--image-size", "32"]))
+    assert "--image-size expects WxH" in err
+    for size in ([], ["--image-size", "32x24"]):  # read from the demos, or given as WxH: the same (H, W)
+        out = tmp_path / f"ok{len(size)}.safetensors"
+        res = runner.invoke(app, ["train", "-o", str(out), *base, *size])
+        assert res.exit_code == 0, res.output
+        assert tuple(load_checkpoint(out).config.image_size) == (24, 32)
+
+
 def test_eval_and_info_reject_bad_checkpoints(tmp_path) -> None:
     bad = tmp_path / "bad.safetensors"
     bad.write_bytes(b"not a checkpoint")

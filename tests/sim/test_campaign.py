@@ -85,6 +85,8 @@ def test_split_specs_keeps_degraded_policies_and_shift_lists_whole():
     (["run", "--tasks", "mug_on_coaster", "-n", "0", "-o", "x.parquet"], "--trials"),
     (["render", "--task", "mug_on_coaster", "-o", "x.jpg"], ".png"),
     (["run", "--bogus"], "No such option"),
+    (["demos", "--task", "mug_on_coaster", "-o", "x.parquet", "--image-size", "128"], "--image-size expects WxH"),
+    (["render", "--task", "mug_on_coaster", "-o", "x.png", "--size", "4x4"], "--size '4x4'"),
 ])
 def test_cli_bad_input_is_one_line_and_exit_2(argv, msg, capsys):
     assert main(argv) == 2
@@ -124,6 +126,23 @@ def test_demos_roundtrip_with_images(tmp_path):
         assert b.obs["images/scene_left"].shape[1:] == (24, 32, 3)
     with pytest.raises(ValueError, match="actions must be"):
         write_episodes(tmp_path / "bad.parquet", [Episode("t", "i", 0, {}, np.zeros((3, 5)), True)])
+
+
+def test_cli_image_size_is_width_by_height(tmp_path, monkeypatch):
+    """`--image-size 32x24` is 32 wide, 24 high: the code gets (H, W) = (24, 32), as lbmstats-policy does."""
+    import lbmstats_sim.demos as demos_mod
+
+    seen = {}
+
+    def fake_record(task, n, seed, factory, **kw):
+        seen.update(kw)
+        return []
+
+    monkeypatch.setattr(demos_mod, "record_demos", fake_record)
+    monkeypatch.setattr(demos_mod, "write_episodes", lambda out, eps: None)
+    assert main(["demos", "--task", "mug_on_coaster", "--n", "1", "-o", str(tmp_path / "d.parquet"),
+                 "--cameras", "scene_left", "--image-size", "32x24"]) == 0
+    assert seen["image_size"] == (24, 32) and seen["cameras"] == ("scene_left",)
 
 
 def test_cli_render_and_demos_write_files(tmp_path, capsys):
