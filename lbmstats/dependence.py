@@ -16,8 +16,12 @@ with probability 2p(1-p) <= 1/2, which is all the calibration uses. Two things t
   association means either negatively dependent rollouts within a pair or "complementary failure
   modes" (A better on some initial conditions, B on others). The exact conditional test is
   Fisher's exact test on the 2x2 table of (A outcome, B outcome) over the pairs, one-sided for an
-  odds ratio below 1 (``scipy.stats.fisher_exact(table, alternative="less")``, computed here as
-  the equal ``scipy.stats.hypergeom.cdf`` so that a group's pairs are one vectorised call).
+  odds ratio below 1 (``scipy.stats.fisher_exact(table, alternative="less")``).
+
+Both p-values are computed with scipy.special alone (the binomial tail is ``bdtrc``; the
+hypergeometric lower tail sums the pmf from ``gammaln`` over the support, `_hypergeom_cdf`), equal
+to scipy.stats' ``fisher_exact`` and ``binomtest`` (tested): importing scipy.stats would cost
+`lbmstats status`, which runs this check on every call, most of its start-up.
 
 Multiplicity: the diagnostic family is one group (its m = k(k-1)/2 pairs, two tests each); the 2m
 p-values are Holm-adjusted at ``LEVEL`` (0.05 family-wise per group, whatever the comparison's
@@ -124,8 +128,8 @@ def pair_dependence(xa: Any, xb: Any) -> PairDependence:
 
 
 def pair_dependences(pairs: Sequence[tuple[Any, Any]]) -> list[PairDependence]:
-    """`pair_dependence` of several pairs with one vectorised scipy call per test."""
-    from scipy import stats
+    """`pair_dependence` of several pairs (the tables in one array pass)."""
+    from scipy import special
 
     if not pairs:
         return []
@@ -142,13 +146,37 @@ def pair_dependences(pairs: Sequence[tuple[Any, Any]]) -> list[PairDependence]:
     d = n10 + n01
     with np.errstate(invalid="ignore", divide="ignore"):
         expected = np.where(n > 0, (sa * (n - sb) + sb * (n - sa)) / np.maximum(n, 1), 0.0)
-    # Fisher one-sided "less": P(X <= n11), X ~ hypergeom(total n, row total sa, column total sb)
-    p_neg = np.where(n > 0, stats.hypergeom.cdf(n11, np.maximum(n, 1), sa, sb), 1.0)
-    # binomtest(d, n, 1/2, "greater"): P(Bin(n, 1/2) >= d)
-    p_half = np.where(n > 0, stats.binom.sf(d - 1, n, 0.5), 1.0)
-    return [PairDependence(int(n[i]), int(n11[i]), int(n10[i]), int(n01[i]), int(n00[i]),
-                           float(expected[i]), float(min(1.0, p_neg[i])), float(min(1.0, p_half[i])))
-            for i in range(len(pairs))]
+    # binomtest(d, n, 1/2, "greater"): P(Bin(n, 1/2) >= d) = bdtrc(d - 1, n, 1/2) (1 at d = 0)
+    p_half = np.where(n > 0, special.bdtrc(d - 1, np.maximum(n, 1), 0.5), 1.0)
+    out = []
+    for i in range(len(pairs)):
+        ni = int(n[i])
+        # Fisher one-sided "less": P(X <= n11), X ~ hypergeom(total n, row total sa, column total sb)
+        p_neg = _hypergeom_cdf(int(n11[i]), ni, int(sa[i]), int(sb[i])) if ni > 0 else 1.0
+        out.append(PairDependence(ni, int(n11[i]), int(n10[i]), int(n01[i]), int(n00[i]), float(expected[i]),
+                                  min(1.0, p_neg), min(1.0, float(p_half[i]))))
+    return out
+
+
+def _hypergeom_cdf(k: int, n: int, sa: int, sb: int) -> float:
+    """P(X <= k) for X ~ Hypergeometric(population n, sa marked, sb drawn): scipy.stats.hypergeom.cdf.
+
+    The pmf C(sa, x) C(n - sa, sb - x) / C(n, sb) over the support max(0, sa + sb - n) .. min(sa, sb),
+    from log-gamma and scaled by its largest term; the lower tail over the whole sum (so k at the top
+    of the support gives exactly 1)."""
+    from scipy import special
+
+    lo, hi = max(0, sa + sb - n), min(sa, sb)
+    if k < lo:
+        return 0.0
+    if k >= hi:
+        return 1.0
+    x = np.arange(lo, hi + 1, dtype=float)
+    rest = n - sa
+    logw = -(special.gammaln(x + 1) + special.gammaln(sa - x + 1) + special.gammaln(sb - x + 1)
+             + special.gammaln(rest - sb + x + 1))  # log pmf up to terms constant in x
+    w = np.exp(logw - logw.max())
+    return float(w[: k - lo + 1].sum() / w.sum())
 
 
 def group_dependence(checks: dict[tuple[str, str], PairDependence], level: float = LEVEL,

@@ -31,7 +31,7 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
-from scipy import optimize, special, stats
+from scipy import special  # scipy.stats / scipy.optimize are imported where used (CLI start-up)
 
 __all__ = ["BetaPosterior", "DEFAULT_TC_PRIOR", "DirichletMeanPosterior", "TC_PRIORS", "dirichlet_mean_intervals",
            "snap_to_support", "tc_prior_concentration", "tc_support"]
@@ -149,10 +149,14 @@ class BetaPosterior:
     @cached_property
     def dist(self) -> Any:
         """The posterior as a frozen scipy.stats.beta distribution."""
+        from scipy import stats
+
         return stats.beta(self.a, self.b)
 
     def density(self, grid: Any) -> np.ndarray:
         """Analytic posterior pdf at the points of `grid` (scipy.stats.beta.pdf; 0 outside [0, 1])."""
+        from scipy import stats
+
         return np.asarray(stats.beta.pdf(np.asarray(grid, dtype=float), self.a, self.b), dtype=float)
 
     def cdf(self, x: Any) -> Any:
@@ -224,6 +228,8 @@ class BetaPosterior:
         elif gap(hi_t) >= 0.0:
             t = hi_t
         else:
+            from scipy import optimize
+
             t = optimize.brentq(gap, lo_t, hi_t, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
         return float(ppf(t)), float(ppf(t + lv))
 
@@ -527,6 +533,8 @@ class DirichletMeanPosterior:
             return np.zeros_like(x)
         # scipy's gaussian_kde fixes the bandwidth (Scott's rule); the 1-d sum itself is
         # evaluated by _gaussian_kde_1d, which skips draws too far away to matter
+        from scipy import stats
+
         h = float(np.sqrt(stats.gaussian_kde(self.draws).covariance[0, 0]))
         flat = x.ravel()
         dens = _gaussian_kde_1d(self._sorted_draws, h, flat)

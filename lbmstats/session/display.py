@@ -7,14 +7,16 @@ nothing printed before `unblind` can tell which code is which policy.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from rich.console import Console
-from rich.table import Table
 
 from lbmstats.session.model import Plan
 from lbmstats.session.state import PairState, SessionState
+
+if TYPE_CHECKING:  # rich is imported where a table is drawn (`record` prints one only after a bundle)
+    from rich.console import Console
+    from rich.table import Table
 
 LEVEL = 0.95  # credible level of the per-code posterior intervals shown
 
@@ -106,6 +108,8 @@ def plan_lines(plan: Plan) -> list[str]:
 
 
 def pairs_table(state: SessionState) -> Table:
+    from rich.table import Table
+
     t = Table(title=f"pairs after {state.counted} complete bundle(s)", title_justify="left")
     for col in ("pair", "status", "discordant", "wins", "boundary", "to stop"):
         t.add_column(col)
@@ -118,6 +122,8 @@ def pairs_table(state: SessionState) -> Table:
 
 
 def codes_table(state: SessionState, letters: dict[str, str] | None = None) -> Table:
+    from rich.table import Table
+
     t = Table(title=f"blind codes (Beta posterior, {LEVEL:.0%} interval)", title_justify="left")
     cols = ["code", "rollouts", "successes", "posterior mean", "interval"]
     if state.plan.milestones:

@@ -11,14 +11,15 @@ from __future__ import annotations
 import signal
 import threading
 from datetime import datetime
-from typing import Callable
-
-from rich.console import Console
+from typing import TYPE_CHECKING, Callable
 
 from lbmstats.session import display
 from lbmstats.session.errors import SessionError
 from lbmstats.session.parse import outcome_contradiction, parse_milestones
 from lbmstats.session.store import SessionStore, utc_now
+
+if TYPE_CHECKING:  # `record` imports this module for `_ack`; rich loads with the console that is passed in
+    from rich.console import Console
 
 PROMPT_KEYS = ("[y] success  [n] failure  [f] infra failure (robot fault)  [x] invalid  [u] undo last  "
                "[p] pause  [q] quit")

@@ -1,0 +1,124 @@
+"""Start-up of the `lbmstats` CLI: a whole process per call, as an operator's tablet script pays it.
+
+Times (median of --runs fresh processes) `lbmstats --version`, `lbmstats status S` and
+`lbmstats record S ...` on a throwaway two-policy session in a temporary folder, against a bare
+`python -c pass`, and prints for each the wall-clock and CPU (user + sys) milliseconds, their
+ratio to the bare interpreter, and the heavy modules the command imported. On a loaded machine
+the wall clock mostly measures the queue for a core; the CPU time and the ratios travel better.
+
+Each `record` adds one outcome (success on both codes of a bundle, so the session never stops);
+the session is planned with enough bundles for every run. The commands run as
+`python -m lbmstats.cli ...` with the interpreter running this script (the console script
+`lbmstats` does the same import, `lbmstats.cli:main`).
+
+Run: .venv/bin/python benchmarks/bench_startup.py [--runs 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HEAVY = ("pandas", "pyarrow", "scipy", "scipy.stats", "scipy.special", "statsmodels", "numba", "altair",
+         "vl_convert", "matplotlib", "yaml", "numpy", "rich", "pydantic")
+
+# prints the heavy modules a command imported (run in a separate process, not timed)
+_PROBE = """
+import sys
+from lbmstats.cli import main
+try:
+    main(sys.argv[1:])
+except SystemExit:
+    pass
+finally:
+    sys.stderr.write("\\nHEAVY " + ",".join(m for m in {heavy!r} if m in sys.modules) + "\\n")
+"""
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[1])
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def _time(args: list[str], env: dict[str, str]) -> tuple[float, float, int]:
+    """Wall and CPU seconds of one child process, and its exit code."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    rc = subprocess.run(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, check=False).returncode
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), rc
+
+
+def _heavy(argv: list[str], env: dict[str, str]) -> str:
+    r = subprocess.run([sys.executable, "-c", _PROBE.format(heavy=HEAVY), *argv], capture_output=True, text=True,
+                       env=env, check=False)
+    line = [x for x in r.stderr.splitlines() if x.startswith("HEAVY ")]
+    return line[-1][6:] if line else "?"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=15, help="fresh processes per command (median)")
+    args = ap.parse_args()
+    env = _env()
+    cli = [sys.executable, "-m", "lbmstats.cli"]
+    with tempfile.TemporaryDirectory() as tmp:
+        session = str(Path(tmp) / "s.lbms")
+        subprocess.run([*cli, "plan", "--policies", "A", "B", "--task", "t", "--bundles", str(args.runs + 2),
+                        "-o", session], check=True, capture_output=True, env=env)
+        status = json.loads(subprocess.run([*cli, "status", session, "--format", "json"], check=True,
+                                           capture_output=True, text=True, env=env).stdout)
+        codes = status["codes"]
+        slots = iter((b, c) for b in range(1, args.runs + 3) for c in codes)
+        cases: list[tuple[str, list[str] | None]] = [
+            ("python -c pass", None),
+            ("lbmstats --version", ["--version"]),
+            ("lbmstats status S", ["status", session]),
+            ("lbmstats record S ...", ["record", session]),  # bundle/code appended per run
+        ]
+        walls: dict[str, list[float]] = {name: [] for name, _ in cases}
+        cpus: dict[str, list[float]] = {name: [] for name, _ in cases}
+        for _ in range(args.runs):  # interleaved, so that load changes hit every command alike
+            for name, argv in cases:
+                if argv is None:
+                    cmd = [sys.executable, "-c", "pass"]
+                elif argv[0] == "record":
+                    b, c = next(slots)
+                    cmd = [*cli, *argv, "--bundle", str(b), "--code", c, "--success", "yes"]
+                else:
+                    cmd = [*cli, *argv]
+                w, c_, rc = _time(cmd, env)
+                if rc != 0:
+                    raise SystemExit(f"{name}: exit code {rc} ({' '.join(cmd)})")
+                walls[name].append(w)
+                cpus[name].append(c_)
+        b, c = next(slots)
+        heavy = {"lbmstats --version": _heavy(["--version"], env),
+                 "lbmstats status S": _heavy(["status", session], env),
+                 "lbmstats record S ...": _heavy(["record", session, "--bundle", str(b), "--code", c,
+                                                  "--success", "yes"], env)}
+    base_w = statistics.median(walls["python -c pass"])
+    base_c = statistics.median(cpus["python -c pass"])
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"CLI start-up, median of {args.runs} processes each ({os.cpu_count()} cores, load average {load:.1f}; "
+          f"python {sys.version.split()[0]})")
+    print(f"{'command':24s} {'wall ms':>8s} {'x bare':>7s} {'cpu ms':>8s} {'x bare':>7s}  heavy modules imported")
+    for name, _ in cases:
+        w, c_ = statistics.median(walls[name]), statistics.median(cpus[name])
+        print(f"{name:24s} {w * 1e3:8.0f} {w / base_w:7.1f} {c_ * 1e3:8.0f} {c_ / base_c:7.1f}  "
+              f"{heavy.get(name, '-') or 'none'}")
+
+
+if __name__ == "__main__":
+    main()
