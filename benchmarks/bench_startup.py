@@ -6,6 +6,10 @@ Times (median of --runs fresh processes) `lbmstats --version`, `lbmstats status 
 ratio to the bare interpreter, and the heavy modules the command imported. On a loaded machine
 the wall clock mostly measures the queue for a core; the CPU time and the ratios travel better.
 
+The children run with bytecode caching on (PYTHONDONTWRITEBYTECODE removed from their
+environment, one untimed warm-up round), as an installed package runs; --no-bytecode-cache keeps
+the variable when it is set, so every lbmstats module is compiled again in every process.
+
 Each `record` adds one outcome (success on both codes of a bundle, so the session never stops);
 the session is planned with enough bundles for every run. The commands run as
 `python -m lbmstats.cli ...` with the interpreter running this script (the console script
@@ -40,47 +44,58 @@ except SystemExit:
     pass
 finally:
     sys.stderr.write("\\nHEAVY " + ",".join(m for m in {heavy!r} if m in sys.modules) + "\\n")
+    sys.stderr.write("FROM " + sys.modules["lbmstats"].__file__ + "\\n")
 """
 
 
-def _env() -> dict[str, str]:
+def _env(bytecode_cache: bool) -> dict[str, str]:
+    """The children import lbmstats from this checkout (they run in a temporary folder)."""
     env = dict(os.environ)
+    if bytecode_cache:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
     root = str(Path(__file__).resolve().parents[1])
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     return env
 
 
-def _time(args: list[str], env: dict[str, str]) -> tuple[float, float, int]:
+def _time(args: list[str], env: dict[str, str], cwd: str) -> tuple[float, float, int]:
     """Wall and CPU seconds of one child process, and its exit code."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    rc = subprocess.run(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, check=False).returncode
+    rc = subprocess.run(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=cwd,
+                        check=False).returncode
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), rc
 
 
-def _heavy(argv: list[str], env: dict[str, str]) -> str:
+def _heavy(argv: list[str], env: dict[str, str], cwd: str) -> str:
     r = subprocess.run([sys.executable, "-c", _PROBE.format(heavy=HEAVY), *argv], capture_output=True, text=True,
-                       env=env, check=False)
+                       env=env, cwd=cwd, check=False)
     line = [x for x in r.stderr.splitlines() if x.startswith("HEAVY ")]
+    src = [x[5:] for x in r.stderr.splitlines() if x.startswith("FROM ")]
+    want = str(Path(__file__).resolve().parents[1] / "lbmstats" / "__init__.py")
+    if src and src[-1] != want:
+        raise SystemExit(f"the children imported {src[-1]}, not {want}")
     return line[-1][6:] if line else "?"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=15, help="fresh processes per command (median)")
+    ap.add_argument("--no-bytecode-cache", action="store_true",
+                    help="keep PYTHONDONTWRITEBYTECODE for the children (if set)")
     args = ap.parse_args()
-    env = _env()
+    env = _env(not args.no_bytecode_cache)
     cli = [sys.executable, "-m", "lbmstats.cli"]
     with tempfile.TemporaryDirectory() as tmp:
         session = str(Path(tmp) / "s.lbms")
-        subprocess.run([*cli, "plan", "--policies", "A", "B", "--task", "t", "--bundles", str(args.runs + 2),
-                        "-o", session], check=True, capture_output=True, env=env)
+        subprocess.run([*cli, "plan", "--policies", "A", "B", "--task", "t", "--bundles", str(args.runs + 3),
+                        "-o", session], check=True, capture_output=True, env=env, cwd=tmp)
         status = json.loads(subprocess.run([*cli, "status", session, "--format", "json"], check=True,
-                                           capture_output=True, text=True, env=env).stdout)
+                                           capture_output=True, text=True, env=env, cwd=tmp).stdout)
         codes = status["codes"]
-        slots = iter((b, c) for b in range(1, args.runs + 3) for c in codes)
+        slots = iter((b, c) for b in range(1, args.runs + 4) for c in codes)
         cases: list[tuple[str, list[str] | None]] = [
             ("python -c pass", None),
             ("lbmstats --version", ["--version"]),
@@ -89,7 +104,7 @@ def main() -> None:
         ]
         walls: dict[str, list[float]] = {name: [] for name, _ in cases}
         cpus: dict[str, list[float]] = {name: [] for name, _ in cases}
-        for _ in range(args.runs):  # interleaved, so that load changes hit every command alike
+        for run in range(args.runs + 1):  # interleaved, so that load changes hit every command alike
             for name, argv in cases:
                 if argv is None:
                     cmd = [sys.executable, "-c", "pass"]
@@ -98,21 +113,24 @@ def main() -> None:
                     cmd = [*cli, *argv, "--bundle", str(b), "--code", c, "--success", "yes"]
                 else:
                     cmd = [*cli, *argv]
-                w, c_, rc = _time(cmd, env)
+                w, c_, rc = _time(cmd, env, tmp)
                 if rc != 0:
                     raise SystemExit(f"{name}: exit code {rc} ({' '.join(cmd)})")
+                if run == 0:
+                    continue  # warm-up: writes the bytecode caches
                 walls[name].append(w)
                 cpus[name].append(c_)
         b, c = next(slots)
-        heavy = {"lbmstats --version": _heavy(["--version"], env),
-                 "lbmstats status S": _heavy(["status", session], env),
+        heavy = {"lbmstats --version": _heavy(["--version"], env, tmp),
+                 "lbmstats status S": _heavy(["status", session], env, tmp),
                  "lbmstats record S ...": _heavy(["record", session, "--bundle", str(b), "--code", c,
-                                                  "--success", "yes"], env)}
+                                                  "--success", "yes"], env, tmp)}
     base_w = statistics.median(walls["python -c pass"])
     base_c = statistics.median(cpus["python -c pass"])
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    cache = "off" if args.no_bytecode_cache and os.environ.get("PYTHONDONTWRITEBYTECODE") else "on"
     print(f"CLI start-up, median of {args.runs} processes each ({os.cpu_count()} cores, load average {load:.1f}; "
-          f"python {sys.version.split()[0]})")
+          f"python {sys.version.split()[0]}; bytecode cache {cache})")
     print(f"{'command':24s} {'wall ms':>8s} {'x bare':>7s} {'cpu ms':>8s} {'x bare':>7s}  heavy modules imported")
     for name, _ in cases:
         w, c_ = statistics.median(walls[name]), statistics.median(cpus[name])

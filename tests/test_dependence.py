@@ -46,6 +46,21 @@ def test_pair_tests_equal_scipy_fisher_and_binomtest(seed):
     assert d.expected_discordant == pytest.approx(float(pmf @ (sa + sb - 2 * x)), rel=1e-9, abs=1e-9)
 
 
+@pytest.mark.parametrize("table", [[[5, 1500], [1400, 3]], [[900, 100], [100, 900]], [[40, 960], [960, 40]],
+                                   [[2500, 2500], [2500, 2500]], [[0, 1], [0, 0]], [[3, 0], [0, 0]]])
+def test_large_and_extreme_tables_equal_scipy(table):
+    """Tails far below 1e-100 and n up to 10000 (the p-values come from scipy.special, not scipy.stats)."""
+    (n11, n10), (n01, n00) = table
+    a = np.r_[np.ones(n11 + n10, bool), np.zeros(n01 + n00, bool)]
+    b = np.r_[np.ones(n11, bool), np.zeros(n10, bool), np.ones(n01, bool), np.zeros(n00, bool)]
+    d = pair_dependence(a, b)
+    assert [[d.n11, d.n10], [d.n01, d.n00]] == table
+    ref_neg = stats.fisher_exact(table, alternative="less").pvalue
+    ref_half = stats.binomtest(n10 + n01, d.n, 0.5, alternative="greater").pvalue
+    assert d.p_negative == pytest.approx(ref_neg, rel=1e-9, abs=1e-300)
+    assert d.p_above_half == pytest.approx(ref_half, rel=1e-9, abs=1e-300)
+
+
 def test_degenerate_tables():
     d = pair_dependence(np.ones(10, bool), np.ones(10, bool))  # all concordant successes
     assert d.discordant == 0 and d.p_negative == 1.0 and d.p_above_half == 1.0
