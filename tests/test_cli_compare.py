@@ -1,4 +1,7 @@
-"""`lbmstats compare` as a user runs it: formats, outputs, bad input (one line, exit 2)."""
+"""`lbmstats compare` as a user runs it: formats, outputs, bad input (one line, exit 2).
+
+The cases call the entry function in this process (tests/cli_testutil.py); the tests named
+`..._subprocess` run the real `python -m lbmstats.cli` for what only a process shows."""
 
 from __future__ import annotations
 
@@ -8,13 +11,10 @@ import sys
 
 import pandas as pd
 import pytest
+from cli_testutil import lbmstats as run
+from cli_testutil import run_subprocess
 
 from lbmstats.examples import example_path
-
-
-def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "lbmstats.cli", *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=300)
 
 
 def test_example_json_is_the_documented_interface():
@@ -63,13 +63,24 @@ def test_bad_input_one_line_exit_2(tmp_path, args, words):
     assert list(tmp_path.iterdir()) == []  # nothing written
 
 
-def test_bad_table_names_file_row_column(tmp_path):
+@pytest.mark.parametrize("how", ["in-process", "subprocess"])
+def test_bad_table_names_file_row_column(tmp_path, how):
     bad = tmp_path / "r.csv"
     pd.DataFrame({"policy": ["A", "B"], "task": "T", "success": ["true", "maybe"], "trial": [0, 0]}).to_csv(bad, index=False)
     out = tmp_path / "out.json"
-    r = run("compare", bad, "--format", "json", "--output", out)
-    assert r.returncode == 2 and not out.exists()
+    args = ("compare", bad, "--format", "json", "--output", out)
+    r = run(*args) if how == "in-process" else run_subprocess("lbmstats.cli", args)
+    assert r.returncode == 2 and not out.exists() and r.stdout == ""
     assert r.stderr.strip() == f"lbmstats: error: {bad}, row 2 (line 3), column 'success': 'maybe' is not a boolean (use true/false)"
+
+
+def test_usage_error_subprocess_one_line_exit_2(tmp_path):
+    """A click usage error through a real process: exit status 2, one line, no traceback."""
+    r = run_subprocess("lbmstats.cli", ["compare", "--example", "--correction", "hochberg"], cwd=tmp_path)
+    assert r.returncode == 2 and r.stdout == "" and "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "'hochberg' is not one of 'bonferroni', 'holm', 'shaffer'" in lines[0]
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_core_imports_no_torch_or_mujoco():

@@ -433,13 +433,9 @@ def test_real_novel_station_panel_is_its_own_group(dryad_dir: Path):
 
 
 def test_lbmstats_cli_end_to_end(fig_a: Path, tmp_path: Path):
-    """Through the real entry point (lbmstats.cli.main registers the import sub-app)."""
-    import subprocess
-    import sys
-
-    def run(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-c", "from lbmstats.cli import main; main()", *args],
-                              capture_output=True, text=True, timeout=120, check=False)
+    """Through the real entry point (lbmstats.cli.main registers the import sub-app), in this
+    process (tests/cli_testutil.py)."""
+    from cli_testutil import lbmstats as run
 
     out = tmp_path / "r.parquet"
     ok = run("import", "dryad", str(fig_a), "-o", str(out))

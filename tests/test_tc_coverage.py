@@ -12,13 +12,12 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from cli_testutil import lbmstats as lbmstats_cli
 
 from lbmstats.compare import compare
 from lbmstats.errors import UserError
@@ -126,8 +125,7 @@ def test_compare_rejects_a_bad_tc_prior(example, bad):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "lbmstats.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=300)
+    return lbmstats_cli(*args)  # in this process (tests/cli_testutil.py)
 
 
 def test_cli_tc_prior_option_and_json_field():
