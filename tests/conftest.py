@@ -17,3 +17,28 @@ collect_ignore = [folder for folder, missing in _MISSING.items() if missing]
 def pytest_report_header(config):
     return [f"tests/{folder}/ not collected: {', '.join(missing)} not installed (pip install -e '.[{folder}]')"
             for folder, missing in _MISSING.items() if missing]
+
+
+# Under pytest-xdist (scripts/test.sh runs 2 processes) a long test that starts last is a long tail:
+# the heaviest tests run first, then the other slow ones, then the quick set, each in collection
+# order. The list holds node-id prefixes, heaviest first, from `benchmarks/bench_suite.py --all`
+# (CPU seconds per test); a test missing from it only starts later, nothing else changes.
+HEAVIEST_FIRST = (
+    "tests/policy/test_learning_sim.py::test_state_policy_learns_sim_task",
+    "tests/test_tc_coverage.py::test_default_interval_covers_on_the_issue_grid",
+    "tests/policy/test_miniature.py",
+    "tests/sim/test_expert_slow.py",
+    "tests/test_notebook.py",
+    "tests/test_lai.py::test_large_calibration_equals_reference_implementation",
+)
+
+
+def _start_rank(item) -> int:
+    for rank, prefix in enumerate(HEAVIEST_FIRST):
+        if item.nodeid.startswith(prefix):
+            return rank
+    return len(HEAVIEST_FIRST) + (0 if item.get_closest_marker("slow") else 1)
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=_start_rank)  # stable: collection order within a rank

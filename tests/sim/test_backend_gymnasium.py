@@ -224,6 +224,7 @@ def test_process_pool_matches_serial():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one Ray at a time: a local cluster and a head share default ports
 def test_ray_cluster_by_address_on_loopback_with_resume(tmp_path, monkeypatch):
     """A running Ray cluster (`ray start --head` on 127.0.0.1, in its own process group, started and
     ended here) reached by address: same outcomes as serial, chunks cached by the driver, and a

@@ -93,6 +93,7 @@ def test_on_predicate_true_when_block_rests_on_block_and_false_when_grasp_free_o
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one Ray at a time: a local cluster and a head share default ports
 def test_ray_matches_serial():
     ray = pytest.importorskip("ray")
     kw = dict(tasks=["mug_on_coaster"], policies={"e": "expert", "p": "expert:pause=1.0"},
