@@ -36,7 +36,7 @@ def main() -> int:
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--durations={args.top}",
            "-p", "suite_cpu_plugin", f"--cpu-top={args.top}"]
     if args.workers > 0:
-        cmd += ["-n", str(args.workers), "--dist", "loadgroup"]
+        cmd += ["-n", str(args.workers), "--dist", "loadgroup", "--no-loadscope-reorder"]
     if not args.all:
         cmd += ["-m", "not slow"]
     cmd += args.pytest_args

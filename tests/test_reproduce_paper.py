@@ -30,6 +30,9 @@ from lbmstats.lai import LaiTest
 from lbmstats.results import AGGREGATE_TASK
 
 pytestmark = [pytest.mark.dryad]
+# the tests that read the module's `table` (the whole reproduction) share one pytest-xdist worker,
+# so it is computed once
+ON_TABLE_WORKER = pytest.mark.xdist_group("reproduce_paper_table")
 
 FILES = ("Fig2.csv", "Fig4_C.csv", "Fig4_DE.csv", "Fig4_F.csv", "Fig6.csv")
 ALPHA = 0.05
@@ -216,6 +219,7 @@ def _report(rows: pd.DataFrame, title: str) -> None:
             print(f"    {note}")
 
 
+@ON_TABLE_WORKER
 def test_every_published_group_is_matched(table: pd.DataFrame):
     per_task = table[~table["aggregate"]]
     assert (per_task["metric"] == "success").sum() == MEASURED["success_groups"]
@@ -225,6 +229,7 @@ def test_every_published_group_is_matched(table: pd.DataFrame):
     assert per_task["pooled_only"].sum() == 8
 
 
+@ON_TABLE_WORKER
 def test_success_letters_per_task(table: pd.DataFrame):
     rows = table[~table["aggregate"] & (table["metric"] == "success")]
     _report(rows, "success, per task (Lai strict, default null, Bonferroni)")
@@ -243,12 +248,14 @@ def test_success_letters_per_task(table: pd.DataFrame):
         assert all("null='discordant' at alpha/3: undecided" in n for n in notes), r
 
 
+@ON_TABLE_WORKER
 def test_success_letters_meet_the_95_percent_target(table: pd.DataFrame):
     rows = table[~table["aggregate"] & (table["metric"] == "success")]
     assert rows["exact"].sum() >= MEASURED["success_exact"]
     assert rows["exact"].mean() >= TARGET["success"]
 
 
+@ON_TABLE_WORKER
 def test_task_completion_letters_per_task(table: pd.DataFrame):
     rows = table[~table["aggregate"] & (table["metric"] == "task_completion")]
     _report(rows, "task completion, per task (Welch, Bonferroni)")
@@ -256,6 +263,7 @@ def test_task_completion_letters_per_task(table: pd.DataFrame):
     assert rows["exact"].mean() >= TARGET["tc"]
 
 
+@ON_TABLE_WORKER
 def test_aggregates_recomputed_from_tasks(table: pd.DataFrame):
     rows = table[table["aggregate"]]
     _report(rows, "aggregates recomputed from per-task rows (round-robin pairs)")
@@ -313,6 +321,7 @@ def _published_aggregate_arrays(path: Path) -> pd.DataFrame:
     return pub
 
 
+@ON_TABLE_WORKER
 def test_aggregate_letters_depend_on_the_pair_order(directory: Path, table: pd.DataFrame, lai_cache):
     """Pooling the tasks block by block (all of task 1, then task 2, ...) instead of round-robin
     changes what the sequential test sees first, and one Fig. 2 aggregate then no longer matches.

@@ -22,6 +22,9 @@ from scipy.stats import binomtest
 from lbmstats.compare import compare
 from lbmstats_sim.campaign import run_campaign
 
+# one worker runs the module under pytest-xdist, so the module's campaign is simulated once
+pytestmark = pytest.mark.xdist_group("ci_campaign")
+
 TASKS = ["mug_on_coaster", "apple_on_plate"]
 POLICIES = ["expert", "expert:wrong_task=0.5", "expert:noise=0.04"]
 
