@@ -21,15 +21,18 @@ def pytest_report_header(config):
 
 # Under pytest-xdist (scripts/test.sh runs 2 processes) a long test that starts last is a long tail:
 # the heaviest tests run first, then the other slow ones, then the quick set, each in collection
-# order. The list holds node-id prefixes, heaviest first, from `benchmarks/bench_suite.py --all`
-# (CPU seconds per test); a test missing from it only starts later, nothing else changes.
+# order. The list holds node-id prefixes, heaviest first, with the CPU seconds that
+# `benchmarks/bench_suite.py --all --workers 0 -- tests/sim tests/policy -m slow` measured (2026-12-16;
+# "2 procs": the test runs a process pool of 2 itself); a test missing from it only starts later.
 HEAVIEST_FIRST = (
-    "tests/policy/test_learning_sim.py::test_state_policy_learns_sim_task",
-    "tests/test_tc_coverage.py::test_default_interval_covers_on_the_issue_grid",
-    "tests/policy/test_miniature.py",
-    "tests/sim/test_expert_slow.py",
+    "tests/policy/test_learning_sim.py::test_state_policy_learns_sim_task",  # 361 s, one thread
+    "tests/sim/test_expert_slow.py",  # 185 s, 2 procs
+    "tests/sim/test_ci_campaign.py",  # 184 s, 2 procs (one xdist group: the campaign runs once)
+    "tests/policy/test_miniature.py",  # 142 s, a script of CLI processes
+    "tests/test_tc_coverage.py::test_default_interval_covers_on_the_issue_grid",  # 112 s wall, loaded
+    "tests/test_lai.py::test_large_calibration_equals_reference_implementation",  # 8 x 16-39 s wall, loaded
+    "tests/policy/test_learning_sim.py::test_image_policy_trains_and_runs_end_to_end",  # 36 s
     "tests/test_notebook.py",
-    "tests/test_lai.py::test_large_calibration_equals_reference_implementation",
 )
 
 
