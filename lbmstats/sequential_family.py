@@ -58,6 +58,9 @@ from itertools import combinations
 from typing import Callable, Final, Sequence
 
 import numpy as np
+import numpy.typing as npt
+
+from lbmstats.multiplicity import bonferroni_level
 
 __all__ = [
     "FAMILY_CORRECTIONS",
@@ -102,7 +105,7 @@ class Ladder:
     null: str
     correction: str
     levels: tuple[float, ...]
-    boundaries: np.ndarray  # (L, n_max), read-only
+    boundaries: npt.NDArray[np.int64]  # (L, n_max), read-only
     errors: tuple[float, ...]
     adjusted: tuple[bool, ...]
 
@@ -111,13 +114,13 @@ class Ladder:
         return len(self.levels)
 
     @classmethod
-    def frozen(cls, boundary: np.ndarray, alpha: float, m: int, mode: str, null: str,
+    def frozen(cls, boundary: npt.ArrayLike, alpha: float, m: int, mode: str, null: str,
                type_one_error: float) -> "Ladder":
         """A one-level (Bonferroni) ladder from a boundary frozen elsewhere (a session plan)."""
         b = np.asarray(boundary, dtype=np.int64)[None, :].copy()
         b.setflags(write=False)
-        return cls(b.shape[1], float(alpha), int(m), mode, null, "bonferroni", (float(alpha) / m,), b,
-                   (float(type_one_error),), (False,))
+        return cls(b.shape[1], float(alpha), int(m), mode, null, "bonferroni",
+                   (bonferroni_level(float(alpha), m),), b, (float(type_one_error),), (False,))
 
     def index_of_divisor(self, j: int) -> int:
         """Row of the level alpha/j (j = number of pairs sharing alpha); bonferroni: always 0."""
@@ -126,19 +129,19 @@ class Ladder:
         return self.m - max(1, min(int(j), self.m))
 
 
-def _union(b1: np.ndarray, b2: np.ndarray) -> np.ndarray:
+def _union(b1: npt.NDArray[np.int64], b2: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
     both = (b1 > 0) & (b2 > 0)
     return np.where(both, np.minimum(b1, b2), np.maximum(b1, b2)).astype(np.int64)
 
 
-def _error(boundary: np.ndarray, mode: str, null: str) -> float:
+def _error(boundary: npt.NDArray[np.int64], mode: str, null: str) -> float:
     from lbmstats.lai import type_one_error_for_boundary
 
     pa, pb = type_one_error_for_boundary(boundary, null)
     return pa + pb if mode == "strict" else max(pa, pb)
 
 
-def _contains(big: np.ndarray, small: np.ndarray) -> bool:
+def _contains(big: npt.NDArray[np.int64], small: npt.NDArray[np.int64]) -> bool:
     """Region of `big` contains the region of `small` (per n: small rejects -> big rejects, no later)."""
     s = small > 0
     return bool(np.all(big[s] > 0) and np.all(big[s] <= small[s]))
@@ -156,9 +159,9 @@ def ladder(n_max: int, alpha: float, m: int, correction: str = "holm", mode: str
         raise ValueError(f"a family needs at least one pair, got m={m}")
     divisors = [m] if correction == "bonferroni" else list(range(m, 0, -1))
     levels, rows, errors, adjusted = [], [], [], []
-    prev: np.ndarray | None = None
+    prev: npt.NDArray[np.int64] | None = None
     for j in divisors:
-        level = alpha / j
+        level = bonferroni_level(alpha, j)
         cal = calibrate(int(n_max), level, mode, null)
         calibrated = np.asarray(cal.boundary, dtype=np.int64)
         cand = calibrated if prev is None else _union(prev, calibrated)
@@ -170,6 +173,8 @@ def ladder(n_max: int, alpha: float, m: int, correction: str = "holm", mode: str
         if err > level:
             # Shrink the calibrated part: union(prev, R(c)) is feasible at c -> 0 (it is prev).
             was_adjusted = True
+            # the first rung (prev is None) is the calibration itself, whose error is <= its level
+            assert prev is not None
             lo, hi = 1e-300, min(float(cal.c), 1e6)
             best = prev.copy()
             first = _union(prev, boundary_for_c(lo, int(n_max)))
@@ -202,7 +207,7 @@ def ladder(n_max: int, alpha: float, m: int, correction: str = "holm", mode: str
 # --------------------------------------------------------------------------------------------------
 # Crossing times of paths against every level of the ladder
 # --------------------------------------------------------------------------------------------------
-def batch_crossings(xa: np.ndarray, xb: np.ndarray, lad: Ladder) -> tuple[np.ndarray, np.ndarray]:
+def batch_crossings(xa: npt.ArrayLike, xb: npt.ArrayLike, lad: Ladder) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """First crossing of each ladder region by S paired paths at once.
 
     xa, xb: (S, T) paired successes, T <= n_max. Returns ``(tau, side)`` of shape (S, L): ``tau[s, r]``
@@ -263,14 +268,14 @@ def batch_crossings(xa: np.ndarray, xb: np.ndarray, lad: Ladder) -> tuple[np.nda
 _TABLE_MAX_N: Final = 1500
 
 
-def _outside_table(lad: Ladder, n_t: int) -> np.ndarray:
+def _outside_table(lad: Ladder, n_t: int) -> npt.NDArray[np.int64]:
     """H[n, w] = number of ladder regions that do not contain the state (n discordant, w wins for
     the leading side), for n, w = 0..n_t."""
     return _outside_table_cached(lad.boundaries.tobytes(), lad.boundaries.shape, n_t)
 
 
 @functools.lru_cache(maxsize=32)
-def _outside_table_cached(raw: bytes, shape: tuple[int, int], n_t: int) -> np.ndarray:
+def _outside_table_cached(raw: bytes, shape: tuple[int, int], n_t: int) -> npt.NDArray[np.int64]:
     bnd = np.frombuffer(raw, dtype=np.int64).reshape(shape)[:, :n_t]
     w = np.arange(n_t + 1)
     out = np.zeros((n_t + 1, n_t + 1), dtype=np.int64)
@@ -282,7 +287,7 @@ def _outside_table_cached(raw: bytes, shape: tuple[int, int], n_t: int) -> np.nd
     return out
 
 
-def path_crossings(xa: np.ndarray, xb: np.ndarray, lad: Ladder) -> tuple[np.ndarray, np.ndarray]:
+def path_crossings(xa: npt.ArrayLike, xb: npt.ArrayLike, lad: Ladder) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """:func:`batch_crossings` for one path: ``(tau, side)`` of length L."""
     tau, side = batch_crossings(np.asarray(xa, dtype=bool)[None, :], np.asarray(xb, dtype=bool)[None, :], lad)
     return tau[0], side[0]
@@ -309,7 +314,7 @@ def _set_partitions(k: int) -> list[list[int]]:
 
 
 @functools.lru_cache(maxsize=16)
-def _shaffer_table(k: int, pairs: tuple[tuple[int, int], ...]) -> tuple[tuple[int, ...], np.ndarray]:
+def _shaffer_table(k: int, pairs: tuple[tuple[int, int], ...]) -> tuple[tuple[int, ...], npt.NDArray[np.int64]]:
     """(mask of within-block pairs, number of them) for every set partition of k policies."""
     masks, counts = [], []
     for labels in _set_partitions(k):
@@ -322,7 +327,8 @@ def _shaffer_table(k: int, pairs: tuple[tuple[int, int], ...]) -> tuple[tuple[in
     return tuple(masks), np.array(counts, dtype=np.int64)
 
 
-def shaffer_bound(k: int, pairs: Sequence[tuple[int, int]], rejected: Sequence[bool]) -> int:
+def shaffer_bound(k: int, pairs: Sequence[tuple[int, int]],
+                  rejected: Sequence[bool] | npt.NDArray[np.bool_]) -> int:
     """Most pairs that can be truly equal given that the `rejected` pairs are truly different.
 
     The truly equal pairs are the within-block pairs of a partition of the k policies into blocks
@@ -337,7 +343,7 @@ def shaffer_bound(k: int, pairs: Sequence[tuple[int, int]], rejected: Sequence[b
 
 
 @functools.lru_cache(maxsize=16)
-def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> np.ndarray:
+def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> npt.NDArray[np.int64]:
     """t(R) for every rejected-set bitmask R (m <= 15)."""
     masks, counts = _shaffer_table(k, pairs)
     m = len(pairs)
@@ -351,7 +357,7 @@ def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> np.ndarra
 
 
 def level_index_fn(correction: str, m: int, k: int | None = None,
-                   pairs: Sequence[tuple[int, int]] | None = None) -> Callable[[np.ndarray], np.ndarray]:
+                   pairs: Sequence[tuple[int, int]] | None = None) -> Callable[[npt.NDArray[np.bool_]], npt.NDArray[np.int64]]:
     """divisor(decided) -> j: the current level alpha/j of a family, for decided masks (S, m)."""
     if correction == "bonferroni":
         return lambda decided: np.full(decided.shape[0], m, dtype=np.int64)
@@ -371,14 +377,14 @@ def level_index_fn(correction: str, m: int, k: int | None = None,
     raise ValueError(f"correction must be one of {FAMILY_CORRECTIONS}, got {correction!r}")
 
 
-def _row_of(divisor: np.ndarray, m: int, correction: str) -> np.ndarray:
+def _row_of(divisor: npt.NDArray[np.int64], m: int, correction: str) -> npt.NDArray[np.int64]:
     if correction == "bonferroni":
         return np.zeros_like(divisor)
     return m - np.clip(divisor, 1, m)
 
 
-def decide_family(tau: np.ndarray, side: np.ndarray, m: int, correction: str,
-                  divisor: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def decide_family(tau: npt.NDArray[np.int64], side: npt.NDArray[np.int64], m: int, correction: str,
+                  divisor: Callable[[npt.NDArray[np.bool_]], npt.NDArray[np.int64]]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """The sequentially rejective procedure for S families at once, on a common clock.
 
     tau[s, p, r], side[s, p, r]: first crossing time of pair p's ladder region r in family s (NEVER:
@@ -438,12 +444,12 @@ class FamilyPairOutcome:
     wins_a: int
     wins_b: int
     alpha: float
-    boundary: np.ndarray
+    boundary: npt.NDArray[np.int64]
 
 
-def run_family(paths: Sequence[tuple[np.ndarray, np.ndarray]], n_max: int | Sequence[int], alpha: float,
+def run_family(paths: Sequence[tuple[npt.ArrayLike, npt.ArrayLike]], n_max: int | Sequence[int], alpha: float,
                correction: str = "holm", mode: str = "strict", null: str = "independent",
-               clocks: Sequence[np.ndarray] | None = None, k: int | None = None,
+               clocks: Sequence[npt.ArrayLike] | None = None, k: int | None = None,
                pairs: Sequence[tuple[int, int]] | None = None,
                ladders: Sequence[Ladder] | None = None) -> list[FamilyPairOutcome]:
     """Run the family's sequential tests (module docstring) on the paired outcomes of every pair.
@@ -459,7 +465,8 @@ def run_family(paths: Sequence[tuple[np.ndarray, np.ndarray]], n_max: int | Sequ
     m = len(paths)
     if m == 0:
         return []
-    budgets = [int(n_max)] * m if np.ndim(n_max) == 0 else [int(b) for b in n_max]  # type: ignore[arg-type]
+    n_max_arr = np.asarray(n_max)
+    budgets = [int(n_max_arr)] * m if n_max_arr.ndim == 0 else [int(b) for b in n_max_arr]
     if len(budgets) != m:
         raise ValueError("one n_max per pair is needed")
     if pairs is None:
@@ -511,7 +518,7 @@ def run_family(paths: Sequence[tuple[np.ndarray, np.ndarray]], n_max: int | Sequ
 
 
 def shaffer_adjust(p_values: Sequence[float], alpha: float, k: int,
-                   pairs: Sequence[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+                   pairs: Sequence[tuple[int, int]]) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.float64]]:
     """Shaffer's logically restricted step-down for batch p-values of all-pairs hypotheses.
 
     Ordered p-values p_(1) <= ... are tested in turn; with the set R of pairs rejected so far, the
@@ -532,7 +539,7 @@ def shaffer_adjust(p_values: Sequence[float], alpha: float, k: int,
         t = shaffer_bound(k, pairs, decided)
         running = max(running, min(1.0, t * p[idx]))
         adj[idx] = running
-        if not stopped and p[idx] <= alpha / t:
+        if not stopped and p[idx] <= bonferroni_level(alpha, t):
             reject[idx] = True
         else:
             stopped = True
@@ -560,18 +567,18 @@ class FamilySimulation:
     null: str
     n_sessions: int
     seed: int
-    when: np.ndarray
-    side: np.ndarray
+    when: npt.NDArray[np.int64]
+    side: npt.NDArray[np.int64]
 
     @property
     def pairs(self) -> list[tuple[int, int]]:
         return list(combinations(range(len(self.p)), 2))
 
-    def _truth(self) -> np.ndarray:
+    def _truth(self) -> npt.NDArray[np.int64]:
         """+1 where a is truly better, -1 where b is, 0 where equal, per pair."""
         return np.array([int(np.sign(self.p[i] - self.p[j])) for i, j in self.pairs])
 
-    def _mean_se(self, x: np.ndarray) -> tuple[float, float]:
+    def _mean_se(self, x: npt.ArrayLike) -> tuple[float, float]:
         x = np.asarray(x, dtype=float)
         return float(x.mean()), float(x.std(ddof=1) / math.sqrt(len(x))) if len(x) > 1 else 0.0
 

@@ -28,7 +28,7 @@ HEAVIEST_FIRST = (
     "tests/policy/test_learning_sim.py::test_state_policy_learns_sim_task",  # 361 s, one thread
     "tests/sim/test_expert_slow.py",  # 185 s, 2 procs
     "tests/sim/test_ci_campaign.py",  # 184 s, 2 procs (one xdist group: the campaign runs once)
-    "tests/policy/test_miniature.py",  # 142 s, a script of CLI processes
+    "tests/policy/test_miniature.py",  # 142 s before the script's redesign (more steps since), CLI processes
     "tests/test_tc_coverage.py::test_default_interval_covers_on_the_issue_grid",  # 112 s wall, loaded
     "tests/test_lai.py::test_large_calibration_equals_reference_implementation",  # 8 x 16-39 s wall, loaded
     "tests/policy/test_learning_sim.py::test_image_policy_trains_and_runs_end_to_end",  # 36 s
