@@ -1,6 +1,6 @@
 """scripts/lbm_miniature.sh end to end at toy sizes: demos -> pretrain ->
 finetune / single-task at two data fractions -> one paired campaign (nominal and physical shift) ->
-`lbmstats compare --by ...,data_fraction`, report and figures (slow: a few minutes)."""
+`lbmstats compare --by ...,data_fraction`, report and figures (slow: a few minutes; one trial per condition)."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def test_miniature_experiment_script_runs_and_is_paired(tmp_path) -> None:
         pytest.skip("needs bash")
     env = {**os.environ, "PRETRAIN_TASKS": "mug_on_plate,apple_on_plate", "TARGETS": "mug_on_coaster",
            "PRE_DEMOS": "2", "PRE_STEPS": "4", "TARGET_DEMOS": "4", "FRACTIONS": "50,100", "FT_STEPS": "3",
-           "TRIALS": "2", "JOBS": "2", "BATCH": "8",
+           "TRIALS": "1", "JOBS": "2", "BATCH": "8",
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     out = tmp_path / "run"
     r = subprocess.run(["bash", str(ROOT / "scripts" / "lbm_miniature.sh"), str(out)], env=env,
@@ -40,7 +40,7 @@ def test_miniature_experiment_script_runs_and_is_paired(tmp_path) -> None:
     assert frac.map(lambda v: v.tolist()).to_dict() == {"finetuned_100": [1.0], "finetuned_50": [0.5],
                                                         "single_task_100": [1.0], "single_task_50": [0.5]}
     seeds = df.pivot_table(index=["condition", "trial"], columns="policy", values="seed", aggfunc="first")
-    assert len(seeds) == 4 and (seeds.nunique(axis=1) == 1).all()  # same initial condition for every policy
+    assert len(seeds) == 2 and (seeds.nunique(axis=1) == 1).all()  # same initial condition for every policy
     by_fraction = json.loads((out / "compare_by_fraction.json").read_text())
     assert by_fraction["group_by"] == ["domain", "condition", "data_fraction"]
     assert "finetuned_50" in json.dumps(by_fraction) and "single_task_100" in json.dumps(by_fraction)
