@@ -303,12 +303,19 @@ def _eval(ckpts, tasks, out, conditions, trials, seed, labels, executor, workers
     for name, path in zip(names, ckpts):
         fac = CheckpointPolicyFactory(str(path), source=source, num_inference_steps=inference_steps)
         policies[name] = fac.with_instructions(instructions, text=text)
+    # finished chunks are kept beside `out` until it is written, so an interrupted evaluation resumes
+    # (a chunk's key hashes each checkpoint's content: a retrained file is never reused)
+    partial = out.with_name(f".{out.name}.partial.parquet")
     df = run_campaign(tasks, policies, conditions, trials, seed, executor=executor, workers=workers,
-                      out=None, image_size=next(iter(sizes)) if sizes else None, cameras=cameras)
+                      out=partial, image_size=next(iter(sizes)) if sizes else None, cameras=cameras)
     fractions = {name: ck.info.get("data_fraction") or {} for name, ck in zip(names, loaded)}
     if any(fractions.values()):  # the share of each task's demonstrations a policy was trained on
         df["data_fraction"] = [float(fractions[p].get(t, float("nan"))) for p, t in zip(df["policy"], df["task"])]
     write_rollouts(df, out)
+    import shutil
+
+    partial.unlink(missing_ok=True)
+    shutil.rmtree(partial.with_name(partial.name + ".chunks"), ignore_errors=True)
     ok = df[df["status"] == "ok"] if "status" in df else df
     summary = ok.groupby(["policy", "task", "condition"])["success"].agg(["mean", "size"]) if len(ok) else None
     typer.echo(f"wrote {out} ({len(df)} rollouts)")

@@ -12,6 +12,7 @@ at the step that planned it.  After 8 executed actions it replans.
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
 from collections import deque
 from dataclasses import dataclass, field
@@ -163,9 +164,17 @@ class CheckpointPolicyFactory:
     num_inference_steps: int | None = None
     n_action_steps: int | None = None
     lang: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    # the checkpoint's content (SHA-256 prefix): in the repr, hence in the campaign's configuration
+    # hash, so a resumed campaign never reuses rollouts of an older file at the same path
+    digest: str = field(init=False, default="")
 
     def __post_init__(self) -> None:
         self.path = os.fspath(Path(self.path).resolve())
+        h = hashlib.sha256()
+        with open(self.path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+        self.digest = h.hexdigest()[:16]
 
     def with_instructions(self, instructions: Sequence[str], text: TextEncoder | None = None) -> "CheckpointPolicyFactory":
         """Precompute embeddings of `instructions` here (once) and carry them to the workers.

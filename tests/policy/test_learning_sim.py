@@ -88,6 +88,7 @@ def test_image_policy_trains_and_runs_end_to_end(tmp_path) -> None:
     assert r.exit_code == 0, r.output
     df = read_rollouts(out)
     assert len(df) == 2 and (df["status"] == "ok").all() and set(df["policy"]) == {"dit_img"}
+    assert not list(tmp_path.glob(".rollouts.parquet.partial*"))  # the resume cache is gone once the table is
 
 
 def _record(tasks: tuple[str, ...], n: int):

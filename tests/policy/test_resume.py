@@ -80,3 +80,18 @@ def test_checkpoint_of_an_older_task_version_is_refused_in_one_line(tmp_path) ->
     msg = str(exc.value)
     assert "\n" not in msg and "old.safetensors" in msg and f"task version {TASK_VERSION - 1}" in msg
     assert "retrain" in msg
+
+
+def test_campaign_identity_of_a_checkpoint_is_its_content(tmp_path) -> None:
+    """The factory's repr (which the campaign's chunk keys hash) changes with the file's bytes, so
+    a resumed evaluation never reuses rollouts of an older checkpoint written to the same path."""
+    from lbmstats_policy.receding_horizon import CheckpointPolicyFactory
+
+    res = train(reach_dataset(n=4, seed=1), _cfg(), TrainConfig(steps=2, batch_size=4, threads=1, warmup_steps=1,
+                                                                 low_motion_filter=False))
+    p = save_checkpoint(res.checkpoint, tmp_path / "m.safetensors")
+    first = repr(CheckpointPolicyFactory(str(p)))
+    assert first == repr(CheckpointPolicyFactory(str(p)))
+    res.checkpoint.info["steps"] = 3
+    save_checkpoint(res.checkpoint, p)
+    assert repr(CheckpointPolicyFactory(str(p))) != first
