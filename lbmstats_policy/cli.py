@@ -59,15 +59,15 @@ def _parse_weights(values: Optional[list[str]]) -> dict[str, float]:
 
 
 def _parse_size(text: Optional[str]) -> Optional[tuple[int, int]]:
+    """The command line's WxH as the code's (H, W) (lbmstats.action_observation.parse_image_size)."""
+    from lbmstats.action_observation import parse_image_size
+
     if not text:
         return None
     try:
-        h, w = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise UserError(f"--image-size expects HxW (e.g. 64x64), got {text!r}") from None
-    if h <= 0 or w <= 0:
-        raise UserError(f"--image-size must be positive, got {text!r}")
-    return h, w
+        return parse_image_size(text, "--image-size")
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
 
 
 def _read_demos(paths: list[Path]):  # noqa: ANN202 - list of lbmstats_sim Episodes
@@ -112,7 +112,7 @@ def train(
     preset: Annotated[str, typer.Option(help="model size: small or paper")] = "small",
     objects: Annotated[bool, typer.Option("--objects/--no-objects", help="condition on privileged object state")] = True,
     cameras: Annotated[Optional[list[str]], typer.Option("--cameras", help="cameras to condition on (comma list)")] = None,
-    image_size: Annotated[Optional[str], typer.Option(help="HxW of the demos' images")] = None,
+    image_size: Annotated[Optional[str], typer.Option(help="WxH (width x height, pixels) of the demos' images; default: read from the demos")] = None,
     language: Annotated[bool, typer.Option("--language/--no-language")] = True,
     inference_steps: Annotated[int, typer.Option(min=1)] = 10,
     low_motion_filter: Annotated[bool, typer.Option("--low-motion-filter/--no-low-motion-filter")] = True,
@@ -166,6 +166,13 @@ def _train(data, out, tasks, init, steps, batch_size, lr, warmup, seed, threads,
         if key not in episodes[0].obs:
             raise UserError(f"{data[0]}: demonstrations have no images for camera {cameras[0]!r}")
         image_size = tuple(episodes[0].obs[key].shape[1:3])
+    elif cameras and f"images/{cameras[0]}" in episodes[0].obs:  # the size evaluation renders must be the demos'
+        from lbmstats.action_observation import format_image_size
+
+        have = tuple(episodes[0].obs[f"images/{cameras[0]}"].shape[1:3])
+        if have != tuple(image_size):
+            raise UserError(f"--image-size {format_image_size(image_size)} (WxH), but the demos' {cameras[0]!r} "
+                            f"images are {format_image_size(have)}")
     cfg = PolicyConfig(objects_dim=objects_dim, cameras=tuple(cameras), image_size=image_size or (64, 64),
                        use_language=language, num_inference_steps=inference_steps, parametrization=parametrization,
                        **PRESETS[preset])
@@ -264,7 +271,7 @@ def _labels(ckpts: list[Path], labels: list[str]) -> list[str]:
 
 def _eval(ckpts, tasks, out, conditions, trials, seed, labels, executor, workers, inference_steps, source) -> None:  # noqa: ANN001
     from .checkpoint import load_checkpoint
-    from .executor import PolicyFactory
+    from .receding_horizon import CheckpointPolicyFactory
 
     if not ckpts:
         raise UserError("give at least one checkpoint")
@@ -277,7 +284,10 @@ def _eval(ckpts, tasks, out, conditions, trials, seed, labels, executor, workers
             raise UserError(f"--source {source!r} is not in {path} (has {sorted(ck.normalizers)})")
     sizes = {tuple(ck.config.image_size) for ck in loaded if ck.config.cameras}
     if len(sizes) > 1:
-        raise UserError(f"the checkpoints expect different image sizes {sorted(sizes)}; evaluate them separately")
+        from lbmstats.action_observation import format_image_size
+
+        raise UserError(f"the checkpoints expect different image sizes (WxH) "
+                        f"{', '.join(map(format_image_size, sorted(sizes)))}; evaluate them separately")
     cameras = tuple(dict.fromkeys(cam for ck in loaded for cam in ck.config.cameras))
     try:
         from lbmstats_sim.campaign import run_campaign
@@ -291,14 +301,21 @@ def _eval(ckpts, tasks, out, conditions, trials, seed, labels, executor, workers
     text = TextEncoder()  # shared: MiniLM loads at most once, only for instructions no checkpoint has cached
     policies = {}
     for name, path in zip(names, ckpts):
-        fac = PolicyFactory(str(path), source=source, num_inference_steps=inference_steps)
+        fac = CheckpointPolicyFactory(str(path), source=source, num_inference_steps=inference_steps)
         policies[name] = fac.with_instructions(instructions, text=text)
+    # finished chunks are kept beside `out` until it is written, so an interrupted evaluation resumes
+    # (a chunk's key hashes each checkpoint's content: a retrained file is never reused)
+    partial = out.with_name(f".{out.name}.partial.parquet")
     df = run_campaign(tasks, policies, conditions, trials, seed, executor=executor, workers=workers,
-                      out=None, image_size=next(iter(sizes)) if sizes else None, cameras=cameras)
+                      out=partial, image_size=next(iter(sizes)) if sizes else None, cameras=cameras)
     fractions = {name: ck.info.get("data_fraction") or {} for name, ck in zip(names, loaded)}
     if any(fractions.values()):  # the share of each task's demonstrations a policy was trained on
         df["data_fraction"] = [float(fractions[p].get(t, float("nan"))) for p, t in zip(df["policy"], df["task"])]
     write_rollouts(df, out)
+    import shutil
+
+    partial.unlink(missing_ok=True)
+    shutil.rmtree(partial.with_name(partial.name + ".chunks"), ignore_errors=True)
     ok = df[df["status"] == "ok"] if "status" in df else df
     summary = ok.groupby(["policy", "task", "condition"])["success"].agg(["mean", "size"]) if len(ok) else None
     typer.echo(f"wrote {out} ({len(df)} rollouts)")
