@@ -26,7 +26,7 @@ from lbmstats.errors import OutputError
 Writer = Callable[[IO[Any]], object]
 
 
-def output_target(path: str | os.PathLike) -> Path:
+def output_target(path: str | os.PathLike[str]) -> Path:
     """The file a write to `path` replaces: `path` itself, or the final target of a symlink."""
     p = Path(path)
     if p.is_symlink():
@@ -47,7 +47,7 @@ def _reason(e: OSError) -> str:
     return text.splitlines()[0] if text else type(e).__name__
 
 
-def check_output_path(path: str | os.PathLike, what: str = "output") -> Path:
+def check_output_path(path: str | os.PathLike[str], what: str = "output") -> Path:
     """Raise OutputError (one line) unless `path` can be written; return the file a write replaces.
 
     Checks, without touching an existing file: the target is not a folder, no part of its folder
@@ -99,7 +99,7 @@ def temp_file_beside(target: Path, mode: int | None = None) -> tuple[int, str]:
     return fd, tmp
 
 
-def _prepare(path: str | os.PathLike, what: str) -> tuple[Path, int, str]:
+def _prepare(path: str | os.PathLike[str], what: str) -> tuple[Path, int, str]:
     """Create the folder and a temp file next to the target; (target, fd, temp path)."""
     target = check_output_path(path, what)
     try:
@@ -117,7 +117,7 @@ def _fill(fd: int, tmp: str, write: Writer, mode: str) -> None:
         os.fsync(f.fileno())
 
 
-def atomic_write(path: str | os.PathLike, write: Writer, mode: str = "wb", what: str = "output") -> Path:
+def atomic_write(path: str | os.PathLike[str], write: Writer, mode: str = "wb", what: str = "output") -> Path:
     """Write via `write(fileobj)` to a temp file in the target's folder, fsync, then rename over it.
 
     The file gets the usual permissions (0666 minus the umask; mkstemp alone would give 0600).
@@ -139,13 +139,13 @@ def atomic_write(path: str | os.PathLike, write: Writer, mode: str = "wb", what:
     return target
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes, what: str = "output") -> Path:
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, what: str = "output") -> Path:
     """Atomically replace `path` with `data`."""
     return atomic_write(path, lambda f: f.write(data), what=what)
 
 
-def atomic_write_many(writes: Mapping[str | os.PathLike, Writer], mode: str = "wb",
-                      what: Mapping[str | os.PathLike, str] | None = None) -> list[Path]:
+def atomic_write_many(writes: Mapping[str | os.PathLike[str], Writer], mode: str = "wb",
+                      what: Mapping[str | os.PathLike[str], str] | None = None) -> list[Path]:
     """Write several files all-or-nothing: every path is checked, every temp file written and
     synced, and only then are they renamed over their targets. A failure before the renames leaves
     every old file as it was (the renames themselves, in one folder each, do not fail in practice)."""
