@@ -74,9 +74,10 @@ import functools
 import math
 import sys
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Any, Final, cast
 
 import numpy as np
+import numpy.typing as npt
 from scipy import stats
 from scipy.special import xlogy
 
@@ -138,45 +139,45 @@ _HANDOFF_EVENTS: Final = 8
 # --------------------------------------------------------------------------------------------------
 # Lai's boundary
 # --------------------------------------------------------------------------------------------------
-def lai_h(t: Any) -> np.ndarray:
+def lai_h(t: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Lai's (1988) piecewise approximation of the Brownian-motion boundary ``h(t)``, t > 0."""
-    t = np.asarray(t, dtype=float)
-    return np.sqrt(2.0 * t * lai_g(t))
+    ta = np.asarray(t, dtype=float)
+    return np.sqrt(2.0 * ta * lai_g(ta))
 
 
-def lai_g(t: Any) -> np.ndarray:
+def lai_g(t: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """``g(t) = h(t)^2 / (2 t)``: the threshold for ``n * KL`` at time ``t = c * n``.
 
     Pieces of h: t < 0.01: sqrt(t (2 ln(1/t) + ln ln(1/t) - ln 4pi - 3 exp(-0.016/sqrt t)));
     0.01 <= t < 0.1: 0.39 - 0.015/sqrt t;  0.1 <= t < 0.8: exp(-0.69 t - 1);
     t >= 0.8: (1/4) sqrt(2/pi) (t^-1/2 - 5/(48 pi) t^-5/2).  ``g(0) = inf``.
     """
-    t = np.asarray(t, dtype=float)
-    if np.any(~(t >= 0)):
+    ta = np.asarray(t, dtype=float)
+    if np.any(~(ta >= 0)):
         raise ValueError("lai_g needs t >= 0")
-    out = np.empty_like(t)
+    out = np.empty_like(ta)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        m1 = t < 0.01
-        t1 = t[m1]
+        m1 = ta < 0.01
+        t1 = ta[m1]
         log_inv = -np.log(t1)
         # h^2/(2t) written without the factor t, so it stays finite for tiny t.
         g1 = 0.5 * (2.0 * log_inv + np.log(log_inv) - math.log(4 * math.pi)
                     - 3.0 * np.exp(-0.016 / np.sqrt(t1)))
         out[m1] = np.where(t1 == 0, np.inf, g1)
-        m2 = (t >= 0.01) & (t < 0.1)
-        h2 = 0.39 - 0.015 / np.sqrt(t[m2])
-        out[m2] = h2 * h2 / (2.0 * t[m2])
-        m3 = (t >= 0.1) & (t < 0.8)
-        h3 = np.exp(-0.69 * t[m3] - 1.0)
-        out[m3] = h3 * h3 / (2.0 * t[m3])
-        m4 = t >= 0.8
-        t4 = t[m4]
+        m2 = (ta >= 0.01) & (ta < 0.1)
+        h2 = 0.39 - 0.015 / np.sqrt(ta[m2])
+        out[m2] = h2 * h2 / (2.0 * ta[m2])
+        m3 = (ta >= 0.1) & (ta < 0.8)
+        h3 = np.exp(-0.69 * ta[m3] - 1.0)
+        out[m3] = h3 * h3 / (2.0 * ta[m3])
+        m4 = ta >= 0.8
+        t4 = ta[m4]
         h4 = 0.25 * math.sqrt(2.0 / math.pi) * (t4**-0.5 - 5.0 / (48.0 * math.pi) * t4**-2.5)
         out[m4] = h4 * h4 / (2.0 * t4)
     return out
 
 
-def _g_upper_envelope(t: np.ndarray) -> np.ndarray:
+def _g_upper_envelope(t: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """``G(t) = sup_{t' >= t} g(t')``: g is decreasing on each piece, so only piece starts matter."""
     out = lai_g(t)
     for b in _BREAKPOINTS:
@@ -185,7 +186,7 @@ def _g_upper_envelope(t: np.ndarray) -> np.ndarray:
     return out
 
 
-def _kl_stat(n: np.ndarray, w: np.ndarray) -> np.ndarray:
+def _kl_stat(n: npt.NDArray[np.int64], w: npt.NDArray[np.float64]) -> npt.NDArray[np.floating[Any]]:
     """``n * KL(w/n || 1/2)`` in nats (0 log 0 = 0)."""
     return xlogy(w, 2.0 * w / n) + xlogy(n - w, 2.0 * (n - w) / n)
 
@@ -388,8 +389,12 @@ def _half_binomial_survival(n: int) -> tuple[int, int, np.ndarray, float]:
         # ln[C(ne, ne/2) / 2^ne] = ln sqrt(2 / (pi ne)) + r(ne) - 2 r(ne/2), where by the Stirling
         # series (remainder below the first omitted term, same sign)
         # 1/(12k) - 1/(360k^3) < r(k) < 1/(12k) - 1/(360k^3) + 1/(1260k^5).
-        r_lo = lambda k: 1.0 / (12 * k) - 1.0 / (360 * k**3)  # noqa: E731
-        r_hi = lambda k: r_lo(k) + 1.0 / (1260 * k**5)  # noqa: E731
+        def r_lo(k: int) -> float:
+            return 1.0 / (12 * k) - 1.0 / (360 * k**3)
+
+        def r_hi(k: int) -> float:
+            return r_lo(k) + 1.0 / (1260 * k**5)
+
         lo, hi = r_lo(ne) - 2 * r_hi(ne // 2), r_hi(ne) - 2 * r_lo(ne // 2)
         mode = math.sqrt(2.0 / (math.pi * ne)) * math.exp(0.5 * (lo + hi))
         eps_mode = math.expm1(0.5 * (hi - lo) + 1e-15 / ne) + _gamma(16)
@@ -688,7 +693,9 @@ class _Calibrator:
             step *= step
         # regula falsi on log(excess) against log(c), with the Illinois modification and a
         # bisection step whenever the bracket did not at least halve (in log c).
-        y = lambda e: math.log(e) if e > 0 else -745.0  # noqa: E731
+        def y(e: float) -> float:
+            return math.log(e) if e > 0 else -745.0
+
         (xl, bl, el), (xh, bh, eh) = lo, hi
         yl, yh = y(el), y(eh)
         last = 0
@@ -885,14 +892,14 @@ def lai_boundary(n_max: int, alpha: float = 0.05, mode: Mode = "strict",
 # Validation
 # --------------------------------------------------------------------------------------------------
 def _check_params(n_max: Any, alpha: Any, mode: Any,
-                  null: Any = "independent") -> tuple[int, float, str, str]:
+                  null: Any = "independent") -> tuple[int, float, Mode, Null]:
     n = as_int(n_max, "n_max", minimum=1)
     a = as_number_in(alpha, "alpha", 0.0, 1.0, closed=False, must="a number with 0 < alpha < 1")
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if null not in NULLS:
         raise ValueError(f"null must be one of {NULLS}, got {null!r}")
-    return n, a, str(mode), str(null)
+    return n, a, cast(Mode, str(mode)), cast(Null, str(null))  # both checked against their words above
 
 
 # the shared checks (lbmstats.validation), under the names this module uses
