@@ -12,6 +12,7 @@ import numbers
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = ["as_bool", "as_bool_array", "as_int", "as_level", "as_number_in", "as_probability"]
 
@@ -58,10 +59,14 @@ def as_number_in(value: Any, name: str, low: float, high: float, *, closed: bool
     """
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be {must}, got {value!r}")
-    inside = low <= value <= high if closed else low < value < high
+    try:
+        v = float(value)
+    except OverflowError:  # an int beyond the float range is outside any finite [low, high]
+        raise ValueError(f"{name} must be {must}, got {value!r}") from None
+    inside = low <= v <= high if closed else low < v < high
     if not inside:
         raise ValueError(f"{name} must be {must}, got {value!r}")
-    return float(value)
+    return v
 
 
 def as_probability(p: Any, name: str) -> float:
@@ -89,7 +94,7 @@ def as_bool(x: Any, name: str) -> bool:
     raise ValueError(f"{name} = {x!r} is not boolean-like (expected 0/1 or True/False)")
 
 
-def as_bool_array(x: Any, name: str) -> np.ndarray:
+def as_bool_array(x: Any, name: str) -> npt.NDArray[np.bool_]:
     """A 1-D sequence of outcomes (bools or the numbers 0/1) as a bool array; the message names
     the first bad entry as ``<name>[j]``."""
     arr = np.asarray(x)
@@ -103,7 +108,8 @@ def as_bool_array(x: Any, name: str) -> np.ndarray:
             j = int(np.argmax(bad))
             raise ValueError(
                 f"{name}[{j}] = {arr[j].item()!r} is not boolean-like (expected 0/1 or True/False)")
-        return arr == 1
+        ones: npt.NDArray[np.bool_] = arr == 1
+        return ones
     if arr.dtype.kind == "O":
         return np.array([as_bool(v, f"{name}[{j}]") for j, v in enumerate(arr)], dtype=bool)
     raise ValueError(f"{name} has dtype {arr.dtype}; expected 0/1 or True/False outcomes")
