@@ -276,7 +276,8 @@ def _as_values(values: Any, what: str = "task completion value") -> np.ndarray:
 def _milestone_counts(n_milestones: int | Iterable[int]) -> list[int]:
     if isinstance(n_milestones, (str, bytes)):
         raise ValueError(f"n_milestones must be positive integers, got {n_milestones!r}")
-    ms = [n_milestones] if np.ndim(n_milestones) == 0 else list(np.ravel(n_milestones))
+    arr = np.asarray(n_milestones)  # what np.ndim and np.ravel read it as
+    ms = [n_milestones] if arr.ndim == 0 else list(arr.ravel())
     if not ms:
         raise ValueError("n_milestones is empty; give at least one milestone count")
     out = [as_int(m, "n_milestones", minimum=1, whole_floats=True, must="positive integers") for m in ms]
