@@ -256,7 +256,8 @@ def _r(v: float) -> float:
 
 
 def _rl(v: np.ndarray) -> list[float]:
-    return np.round(np.asarray(v, dtype=float), 6).tolist()
+    out: list[float] = np.round(np.asarray(v, dtype=float), 6).tolist()
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -385,7 +386,7 @@ def _subtitle(metric: str, view: str, alpha: float, comparison: Comparison | Non
 
 
 def violin_chart(comparison: Comparison, metric: str = "success", view: str = "posterior",
-                 group: dict | None = None, columns: int = 4, *,
+                 group: dict[str, Any] | None = None, columns: int = 4, *,
                  policies: Sequence[str] | None = None,
                  y_range: str = "full") -> alt.FacetChart | alt.VConcatChart:
     """Violin figure(s) of one metric of a comparison.
@@ -444,7 +445,8 @@ def violin_chart(comparison: Comparison, metric: str = "success", view: str = "p
                for outer, rs in sorted(by_outer.items(), key=lambda kv: _outer_rank(kv[0]))]
     if len(figures) == 1:
         return figures[0]
-    return alt.vconcat(*figures, spacing=30).resolve_scale(color="shared")
+    stacked: alt.VConcatChart = alt.vconcat(*figures, spacing=30).resolve_scale(color="shared")
+    return stacked
 
 
 # ---------------------------------------------------------------------------------------------
@@ -462,7 +464,8 @@ def _spec(chart: Any) -> dict[str, Any]:
     if isinstance(chart, dict):
         return chart
     if hasattr(chart, "to_dict"):
-        return chart.to_dict()
+        spec: dict[str, Any] = chart.to_dict()
+        return spec
     raise TypeError(f"save_chart needs an Altair chart or a Vega-Lite dict, got {type(chart).__name__}")
 
 
