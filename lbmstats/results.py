@@ -304,7 +304,8 @@ def assumption_lines(comparison: Comparison, short: bool = False) -> list[str]:
         lines.append(f"dependence check ({dep['tests']}, level {dep['level']:g}): "
                      f"{dep['groups_contradicting_independent_null']} of {dep['groups_checked']} groups "
                      "contradict the independent null"
-                     + ("" if not dep["groups_contradicting_independent_null"] or succ["null"] != "independent"
+                     + ("" if not dep["groups_contradicting_independent_null"] or succ is None
+                        or succ["null"] != "independent"
                         else " (see the warnings below; remedy: --null discordant)"))
     return lines
 
