@@ -13,9 +13,10 @@ import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, NoReturn, Sequence
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -39,7 +40,7 @@ class Column:
     name: str
     type: pa.DataType
     required: bool = False
-    default: object = None
+    default: str | None = None
     meaning: str = ""
 
 
@@ -73,7 +74,7 @@ _TRUE = {"true", "t", "yes", "y"}
 _FALSE = {"false", "f", "no", "n"}
 
 
-def read_rollouts(path: str | os.PathLike, group_by: Sequence[str] | None = None) -> pd.DataFrame:
+def read_rollouts(path: str | os.PathLike[str], group_by: Sequence[str] | None = None) -> pd.DataFrame:
     """Read and validate a rollout table (Parquet file or folder of parts, .csv, .jsonl/.ndjson).
 
     Raises RolloutTableError (one line naming file, row and column) on any schema violation.
@@ -199,7 +200,7 @@ def _validate(df: pd.DataFrame, source: str, group_by: Sequence[str] | None,
     return df
 
 
-def write_rollouts(df: pd.DataFrame, path: str | os.PathLike, group_by: Sequence[str] | None = None) -> Path:
+def write_rollouts(df: pd.DataFrame, path: str | os.PathLike[str], group_by: Sequence[str] | None = None) -> Path:
     """Validate `df` and write it as Parquet atomically (a crash never leaves a half-written file)."""
     df = validate_rollouts(df, source=str(path), group_by=group_by)
     table = to_arrow(df)
@@ -218,7 +219,7 @@ def to_arrow(df: pd.DataFrame) -> pa.Table:
     return pa.Table.from_pandas(df, schema=pa.schema(fields), preserve_index=False)
 
 
-def arrow_schema(extra: Iterable[pa.Field] = ()) -> pa.Schema:
+def arrow_schema(extra: Iterable[pa.Field[pa.DataType]] = ()) -> pa.Schema:
     """The Arrow schema of all known columns."""
     return pa.schema([pa.field(c.name, c.type, nullable=not c.required) for c in COLUMNS] + list(extra))
 
@@ -268,22 +269,23 @@ def _duplicated(df: pd.DataFrame, cols: list[str]) -> np.ndarray:
     return pd.Series(key).duplicated(keep="first").to_numpy()
 
 
-def _py(x):
+def _py(x: object) -> object:
+    """A numpy scalar as its Python value (for messages and keys); anything else as it is."""
     return x.item() if isinstance(x, np.generic) else x
 
 
 class _Validator:
     """Column checks that report the first offending row."""
 
-    def __init__(self, source: str, line_offset: int | None):
+    def __init__(self, source: str, line_offset: int | None) -> None:
         self.source, self.line_offset = source, line_offset
 
-    def fail(self, message: str, index: int | None = None, column: str | None = None):
+    def fail(self, message: str, index: int | None = None, column: str | None = None) -> NoReturn:
         row = None if index is None else index + 1
         line = None if (index is None or self.line_offset is None) else index + 1 + self.line_offset
         raise RolloutTableError(self.source, message, row=row, column=column, line=line)
 
-    def _first(self, mask) -> int:
+    def _first(self, mask: npt.ArrayLike) -> int:
         return int(np.flatnonzero(np.asarray(mask))[0])
 
     def strings(self, s: pd.Series, name: str, allow_null: bool) -> pd.Series:
@@ -318,7 +320,9 @@ class _Validator:
             else:
                 self.fail(f"'{x}' is not a boolean (use true/false)", i, name)
         if allow_null and null.any():
-            return pd.Series(pd.array(np.where(null, None, out), dtype="boolean"), index=s.index)
+            with_na = out.astype(object)
+            with_na[null] = None
+            return pd.Series(pd.array(with_na, dtype="boolean"), index=s.index)
         return pd.Series(out, index=s.index)
 
     def integers(self, s: pd.Series, name: str, allow_null: bool = False) -> pd.Series:
@@ -369,7 +373,9 @@ class _Validator:
                 self.fail(f"{x} is out of range (integers from {INT64_MIN} to {INT64_MAX})", i, name)
             out[i] = v
         if allow_null and null.any():
-            return pd.Series(pd.array(np.where(null, None, out), dtype="Int64"), index=s.index)
+            with_na = out.astype(object)
+            with_na[null] = None
+            return pd.Series(pd.array(with_na, dtype="Int64"), index=s.index)
         return pd.Series(out, index=s.index)
 
     def floats(self, s: pd.Series, name: str, finite: bool = False, low: float | None = None,
@@ -416,7 +422,7 @@ class _Validator:
         return out
 
     def milestone_lists(self, s: pd.Series) -> pd.Series:
-        out = []
+        out: list[list[bool] | None] = []
         for i, x in enumerate(s.to_numpy(dtype=object)):
             if x is None or (isinstance(x, float) and np.isnan(x)):
                 out.append(None)
@@ -430,7 +436,7 @@ class _Validator:
                 items = list(x)
             except TypeError:
                 self.fail(f"'{x}' is not a list of booleans", i, "milestones")
-            vals = []
+            vals: list[bool] = []
             for it in items:
                 if isinstance(it, (bool, np.bool_)) or (isinstance(it, (int, np.integer)) and it in (0, 1)):
                     vals.append(bool(it))
@@ -494,7 +500,7 @@ _INT_TEXT = re.compile(r"[+-]?\d+")
 _FLOAT_TEXT = re.compile(r"[+-]?(\d+\.\d*|\.\d+|\d+)([eE][+-]?\d+)?")
 
 
-def _exact_int(x) -> int | None:
+def _exact_int(x: object) -> int | None:
     """The integer `x` stands for exactly, or None: ints, integral floats up to 2^53, and text
     holding an integer ("17", "17.0", "1e3"; "1e30" exactly, then refused by range)."""
     if isinstance(x, (bool, np.bool_)):
@@ -502,7 +508,7 @@ def _exact_int(x) -> int | None:
     if isinstance(x, (int, np.integer)):
         return int(x)
     if isinstance(x, (float, np.floating)):
-        if not np.isfinite(x) or x != round(x) or abs(x) >= FLOAT_EXACT_MAX:
+        if not np.isfinite(x) or x != round(x) or np.abs(x) >= FLOAT_EXACT_MAX:
             return None
         return int(x)
     if isinstance(x, str):
