@@ -13,9 +13,10 @@ from __future__ import annotations
 import zlib
 from dataclasses import dataclass, field, replace
 from itertools import combinations
-from typing import Any, Callable, Sequence
+from typing import Any, Iterable, Protocol, Sequence, TypedDict, TypeVar
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from lbmstats.cld import compact_letters
@@ -43,6 +44,7 @@ from lbmstats.vocabulary import (
     SUCCESS_TESTS,
     UNDECIDED,
     Correction,
+    Decision,
     Interval,
     Metric,
     MetricChoice,
@@ -52,17 +54,40 @@ from lbmstats.vocabulary import (
     TcPriorName,
 )
 
+_T = TypeVar("_T")
+
+
+class Progress(Protocol):
+    """A progress display around the groups' loop: takes the items, yields them back (rich's
+    ``track`` with its options bound, e.g.)."""
+
+    def __call__(self, items: Sequence[_T], /) -> Iterable[_T]: ...
+
 
 @dataclass
 class _Arm:
     """The ok rollouts of one policy in one group, sorted by (task, trial)."""
 
     policy: str
-    task_code: np.ndarray
-    trial: np.ndarray
-    success: np.ndarray
-    tc: np.ndarray | None
+    task_code: npt.NDArray[np.intp]
+    trial: npt.NDArray[np.int64]
+    success: npt.NDArray[np.bool_]
+    tc: npt.NDArray[np.float64] | None
     excluded: int
+
+
+class _GroupOptions(TypedDict):
+    """The settings `_compare_group` takes for every group."""
+
+    alpha: float
+    test: SuccessTest
+    correction: Correction
+    mode: Mode
+    null: Null
+    level: float
+    seed: int
+    tc_prior: float | TcPriorName
+    n_draws: int
 
 
 @dataclass(frozen=True)
@@ -139,7 +164,7 @@ class CompareSettings:
     tc_prior: float | TcPriorName = DEFAULT_TC_PRIOR
     n_draws: int = 10000
     source: str = "<table>"
-    progress: Callable | None = field(default=None, compare=False, repr=False)
+    progress: Progress | None = field(default=None, compare=False, repr=False)
     override_session_correction: bool = False
 
     def __post_init__(self) -> None:
@@ -200,8 +225,8 @@ def compare(df: pd.DataFrame, settings: CompareSettings | None = None, **kwargs:
         settings = CompareSettings(**kwargs)
     elif kwargs:
         settings = replace(settings, **kwargs)
-    correction = _session_correction(df, settings.correction, settings.override_session_correction)
-    _check_correction(correction)
+    correction = _check_correction(
+        _session_correction(df, settings.correction, settings.override_session_correction))
     outer = list(settings.by) if settings.by else list(DEFAULT_GROUP)
     if "task" in outer:
         outer.remove("task")  # task is always the innermost level
@@ -230,8 +255,8 @@ def compare(df: pd.DataFrame, settings: CompareSettings | None = None, **kwargs:
     groups = _split(df, outer, with_tc="task_completion" in metrics)
     supports = _task_supports(df) if "task_completion" in metrics else {}
     results: list[GroupResult] = []
-    opts = dict(alpha=s.alpha, test=s.test, correction=correction, mode=s.mode, null=s.null, level=s.level,
-                seed=s.seed, tc_prior=s.tc_prior, n_draws=s.n_draws)
+    opts = _GroupOptions(alpha=s.alpha, test=s.test, correction=correction, mode=s.mode, null=s.null,
+                         level=s.level, seed=s.seed, tc_prior=s.tc_prior, n_draws=s.n_draws)
     items = list(groups.items())
     for outer_key, tasks in (s.progress(items) if s.progress else items):
         for task, arms in tasks.items():
@@ -253,9 +278,12 @@ def compare(df: pd.DataFrame, settings: CompareSettings | None = None, **kwargs:
                       compare_settings=replace(settings, progress=None))
 
 
-def _check_correction(correction: str) -> None:
-    if correction not in CORRECTIONS:
-        raise UserError(f"unknown correction '{correction}' (use {', '.join(CORRECTIONS)})")
+def _check_correction(correction: str) -> Correction:
+    """`correction` as the word of CORRECTIONS it equals, else a UserError naming the choices."""
+    for word in CORRECTIONS:
+        if correction == word:
+            return word
+    raise UserError(f"unknown correction '{correction}' (use {', '.join(CORRECTIONS)})")
 
 
 def _check_tc_prior(tc_prior: Any) -> None:
@@ -267,9 +295,9 @@ def _check_tc_prior(tc_prior: Any) -> None:
         raise UserError(f"tc_prior: {e}") from None
 
 
-def _session_budgets(df: pd.DataFrame, outer: list[str]) -> dict[tuple, int]:
+def _session_budgets(df: pd.DataFrame, outer: list[str]) -> dict[tuple[Any, ...], int]:
     """{(outer..., task): session_n_max} from a session export; one value per group."""
-    out = {}
+    out: dict[tuple[Any, ...], int] = {}
     for key, sub in df.groupby(outer + ["task"], sort=False, dropna=False):
         vals = pd.unique(sub["session_n_max"].dropna())
         if len(vals) > 1:
@@ -279,12 +307,12 @@ def _session_budgets(df: pd.DataFrame, outer: list[str]) -> dict[tuple, int]:
     return out
 
 
-def _split(df: pd.DataFrame, outer: list[str], with_tc: bool) -> dict[tuple, dict[str, list[_Arm]]]:
+def _split(df: pd.DataFrame, outer: list[str], with_tc: bool) -> dict[tuple[Any, ...], dict[str, list[_Arm]]]:
     """{outer key: {task: [arm per policy]}}, policies and tasks in order of first appearance."""
     policy_codes, policies = pd.factorize(df["policy"], sort=False)
     task_codes, tasks = pd.factorize(df["task"], sort=False)
-    outer_codes = np.zeros(len(df), dtype=np.int64)
-    outer_keys: list[tuple] = [()]
+    outer_codes: npt.NDArray[np.integer[Any]] = np.zeros(len(df), dtype=np.int64)
+    outer_keys: list[tuple[Any, ...]] = [()]
     if outer:
         gb = df.groupby(outer, sort=False, dropna=False)
         outer_codes = gb.ngroup().to_numpy()
@@ -302,7 +330,7 @@ def _split(df: pd.DataFrame, outer: list[str], with_tc: bool) -> dict[tuple, dic
         bad = ~ok
         keys, counts = np.unique(np.stack([outer_codes[bad], task_codes[bad], policy_codes[bad]]),
                                  axis=1, return_counts=True)
-        excl = {tuple(int(x) for x in keys[:, j]): int(c) for j, c in enumerate(counts)}
+        excl = {(int(keys[0, j]), int(keys[1, j]), int(keys[2, j])): int(c) for j, c in enumerate(counts)}
 
     idx = np.flatnonzero(ok)
     order = idx[_sort_rows(outer_codes[idx], policy_codes[idx], task_codes[idx], trial[idx],
@@ -312,7 +340,7 @@ def _split(df: pd.DataFrame, outer: list[str], with_tc: bool) -> dict[tuple, dic
     starts = np.r_[0, cuts]
     ends = np.r_[cuts, len(order)]
 
-    out: dict[tuple, dict[str, list[_Arm]]] = {}
+    out: dict[tuple[Any, ...], dict[str, list[_Arm]]] = {}
     # iterate groups in first-appearance order of (outer, task), arms in policy appearance order
     per_group: dict[tuple[int, int], list[tuple[int, int, int]]] = {}
     for s, e in zip(starts, ends):
@@ -351,7 +379,9 @@ def _pool(tasks: dict[str, list[_Arm]]) -> list[_Arm]:
             by_policy.setdefault(a.policy, []).append(a)
     pooled = []
     for policy, arms in by_policy.items():
-        cat = lambda f, arms=arms: np.concatenate([getattr(a, f) for a in arms])  # noqa: E731
+        def cat(f: str, arms: list[_Arm] = arms) -> np.ndarray:
+            return np.concatenate([getattr(a, f) for a in arms])
+
         task_code, trial = cat("task_code"), cat("trial")
         rank = _rank_within(task_code)  # position within its task (arms are sorted by trial)
         order = np.lexsort((task_code, rank))
@@ -364,13 +394,13 @@ def _pool(tasks: dict[str, list[_Arm]]) -> list[_Arm]:
 
 def _task_supports(df: pd.DataFrame) -> dict[str, np.ndarray]:
     """Attainable task-completion values per task: k/M from n_milestones, else the observed values."""
-    out = {}
+    out: dict[str, np.ndarray] = {}
     has_m = "n_milestones" in df.columns
     for task, sub in df[df["status"] == "ok"].groupby("task", sort=False):
         values = sub["task_completion"].to_numpy(dtype=float)
-        ms = sub["n_milestones"].dropna().unique() if has_m else []
         try:
-            out[str(task)] = tc_support([int(m) for m in ms] or None, observed=values)
+            ms = [int(m) for m in sub["n_milestones"].dropna().unique()] if has_m else []
+            out[str(task)] = tc_support(ms or None, observed=values)
         except ValueError as e:
             raise UserError(f"task '{task}': {e}") from None
     return out
@@ -415,11 +445,13 @@ def _rank_within(codes: np.ndarray) -> np.ndarray:
     return rank
 
 
-def _compare_group(metric: Metric, group: dict[str, Any], arms: list[_Arm], support, pooled: bool, *,
+def _compare_group(metric: Metric, group: dict[str, Any], arms: list[_Arm],
+                   support: npt.NDArray[np.float64] | None, pooled: bool, *,
                    alpha: float, test: SuccessTest, correction: Correction, mode: Mode, null: Null, level: float,
                    seed: int, tc_prior: float | TcPriorName, n_draws: int, n_max: int | None) -> GroupResult:
     k = len(arms)
     summaries: dict[str, dict[str, Any]] = {}
+    post: BetaPosterior | DirichletMeanPosterior
     for a in arms:
         if metric == "success":
             s, n = int(a.success.sum()), len(a.success)
@@ -427,6 +459,7 @@ def _compare_group(metric: Metric, group: dict[str, Any], arms: list[_Arm], supp
             summaries[a.policy] = dict(n=n, successes=s, mean=s / n if n else float("nan"),
                                        posterior=post, values=a.success)
         else:
+            assert a.tc is not None  # task-completion arms carry tc (_split with_tc)
             post = DirichletMeanPosterior(a.tc, support=support, prior=tc_prior, n_draws=n_draws,
                                           seed=_derived_seed(seed, group, a.policy))
             summaries[a.policy] = dict(n=len(a.tc), successes=None, mean=float(np.mean(a.tc)),
@@ -450,6 +483,7 @@ def _compare_group(metric: Metric, group: dict[str, Any], arms: list[_Arm], supp
             p = barnard_p(a.success, b.success)
             n_used, diff, unpaired = len(a.success) + len(b.success), a.success.mean() - b.success.mean(), 0
         else:  # welch, unpaired
+            assert a.tc is not None and b.tc is not None  # task-completion arms carry tc
             p = welch_p(a.tc, b.tc)
             n_used, diff, unpaired = len(a.tc) + len(b.tc), float(np.mean(a.tc) - np.mean(b.tc)), 0
         raw_p.append(p)
@@ -462,7 +496,7 @@ def _compare_group(metric: Metric, group: dict[str, Any], arms: list[_Arm], supp
             reject, p_adj = adjust(raw_p, alpha, correction)
         level_per_pair = bonferroni_pair_level(alpha, k) if correction == "bonferroni" else alpha
         for d, rej, pa in zip(pending, reject, p_adj):
-            decision = "undecided" if not rej or d["diff"] == 0 else ("a>b" if d["diff"] > 0 else "b>a")
+            decision: Decision = "undecided" if not rej or d["diff"] == 0 else ("a>b" if d["diff"] > 0 else "b>a")
             pairs.append(PairResult(d["a"], d["b"], d["test"], level_per_pair, decision, d["n_pairs"],
                                     p_value=d["p"], p_adjusted=float(pa), unpaired=d["unpaired"]))
 
@@ -476,11 +510,12 @@ def _compare_group(metric: Metric, group: dict[str, Any], arms: list[_Arm], supp
     letters = compact_letters(names, [(-1.0 if np.isnan(x) else x) for x in means], separated)
     policies = []
     for a in arms:
-        s = summaries[a.policy]
-        lo, hi = s["posterior"].interval(level)
-        policies.append(PolicySummary(policy=a.policy, n=s["n"], mean=s["mean"], interval=Interval(float(lo), float(hi)),
-                                      letters=letters[a.policy], values=s["values"], posterior=s["posterior"],
-                                      successes=s["successes"], excluded=a.excluded))
+        summary = summaries[a.policy]
+        lo, hi = summary["posterior"].interval(level)
+        policies.append(PolicySummary(policy=a.policy, n=summary["n"], mean=summary["mean"],
+                                      interval=Interval(float(lo), float(hi)), letters=letters[a.policy],
+                                      values=summary["values"], posterior=summary["posterior"],
+                                      successes=summary["successes"], excluded=a.excluded))
     return GroupResult(metric=metric, group=group, policies=policies, pairs=pairs,
                        dependence=group_dependence(checks, decided={(p.a, p.b) for p in pairs if p.separated})
                        if checks else None)
@@ -574,5 +609,6 @@ def _describe(group: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v}" for k, v in group.items())
 
 
-def _py(x):
+def _py(x: object) -> object:
+    """A numpy scalar as its Python value (group keys of plain values); anything else as it is."""
     return x.item() if isinstance(x, np.generic) else x
