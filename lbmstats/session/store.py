@@ -24,7 +24,8 @@ import re
 import sqlite3
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence
+from types import TracebackType
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -34,6 +35,9 @@ from lbmstats.session.errors import SessionError
 from lbmstats.session.model import Entry, Plan
 from lbmstats.session.state import SessionState, compute_state
 from lbmstats.statuses import STATUSES
+
+if TYPE_CHECKING:
+    from lbmstats.session.keyfile import SessionKey
 
 SCHEMA_VERSION = 2
 APPLICATION_ID = 0x4C424D53  # "LBMS": marks the SQLite file as an lbmstats session
@@ -100,7 +104,7 @@ def _connect(path: Path) -> sqlite3.Connection:
     return con
 
 
-def _plan_parts(cur) -> dict[str, Any]:
+def _plan_parts(cur: sqlite3.Connection | sqlite3.Cursor) -> dict[str, Any]:
     """The stored plan tables, as hashed into the plan hash (every row, values as stored)."""
     return {"format_version": [cur.execute("PRAGMA application_id").fetchone()[0],
                                cur.execute("PRAGMA user_version").fetchone()[0]],
@@ -114,7 +118,7 @@ def _plan_parts(cur) -> dict[str, Any]:
                                                       "ORDER BY bundle, position")]}
 
 
-def create_session(path: str | os.PathLike, plan: dict[str, Any], codes: Sequence[str],
+def create_session(path: str | os.PathLike[str], plan: dict[str, Any], codes: Sequence[str],
                    initial_conditions: Sequence[str], schedule: Sequence[Sequence[str]], session_id: str,
                    write_key: Callable[[str], Path]) -> str:
     """Write a new session file atomically and never over an existing file; returns the plan hash.
@@ -198,7 +202,7 @@ class SessionStore:
     """An open, verified session file. Reads are consistent snapshots; writes go through
     `record`/`undo_last`/`unblind`. Opening verifies the plan hash and the whole log chain."""
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
         p = str(path)
         if not self.path.exists():
@@ -308,7 +312,7 @@ class SessionStore:
                             "hash or the entry before it (changed, inserted or removed outside lbmstats); "
                             "refusing to use this session")
 
-    def _read_entries(self, cur) -> list[Entry]:
+    def _read_entries(self, cur: sqlite3.Connection | sqlite3.Cursor) -> list[Entry]:
         """Fetch the entries past the cache, verify their hashes against the chain, then cache them."""
         last = self._cache[-1].id if self._cache else 0
         rows = cur.execute(_SELECT_NEW_ENTRIES, (last,)).fetchall()
@@ -330,7 +334,7 @@ class SessionStore:
     def _last_id(self) -> int:
         return self._cache[-1].id if self._cache else 0
 
-    def _check_end(self, cur) -> None:
+    def _check_end(self, cur: sqlite3.Cursor) -> None:
         """The AUTOINCREMENT counter must equal the last entry's id: removing the newest entries
         leaves it behind (a cheap check against truncation; the counter is not itself hashed)."""
         row = cur.execute("SELECT seq FROM sqlite_sequence WHERE name = 'entries'").fetchone()
@@ -374,10 +378,10 @@ class SessionStore:
         return any(e.kind == "unblind" for e in self.entries())
 
     # ------------------------------------------------------------------ writing
-    def _write(self):
+    def _write(self) -> _WriteTxn:
         return _WriteTxn(self.con)
 
-    def _append(self, cur, kind: str, bundle: int | None = None, code: str | None = None,
+    def _append(self, cur: sqlite3.Cursor, kind: str, bundle: int | None = None, code: str | None = None,
                 status: str | None = None, success: bool | None = None, milestones: Sequence[bool] | None = None,
                 target: int | None = None, evaluator: str = "", station: str = "",
                 started_at: str | None = None, duration_s: float | None = None, after_stop: bool = False,
@@ -479,7 +483,7 @@ class SessionStore:
         return undo, target, compute_state(self.plan, entries + [undo])
 
     # ------------------------------------------------------------------ the key
-    def check_key(self, key) -> None:
+    def check_key(self, key: SessionKey) -> None:
         """Refuse (SessionError) unless `key` (keyfile.SessionKey) is this session's key and the
         session's plan is the one the key was made with: fingerprint, mapping commitment, plan hash,
         and the codes and run orders re-derived from the key's secret."""
@@ -500,7 +504,7 @@ class SessionStore:
         if dict(zip(codes, key.policies)) != key.mapping or tuple(map(tuple, orders)) != plan.schedule:
             raise SessionError(f"{key.path}: the mapping or the run orders do not follow from the key's secret")
 
-    def check_countersigns(self, key) -> None:
+    def check_countersigns(self, key: SessionKey) -> None:
         """Each earlier unblind entry carries HMAC(secret, hash of the entry before it): with the key,
         a rewrite of the log before an unblinding is detected even if the chain was recomputed."""
         entries = self.entries()
@@ -516,7 +520,7 @@ class SessionStore:
                 raise SessionError(f"{self.path}: the session log is broken at entry #{e.id}: the countersignature "
                                    "of this unblinding does not match the log before it (the log was rewritten)")
 
-    def unblind(self, key, evaluator: str, prepare: Callable[[SessionState], dict[str, Any]],
+    def unblind(self, key: SessionKey, evaluator: str, prepare: Callable[[SessionState], dict[str, Any]],
                 before_commit: Callable[[Entry, str], None]) -> Entry:
         """Check the key and append the countersigned unblind entry, in one write transaction.
 
@@ -567,7 +571,8 @@ class _WriteTxn:
             raise SessionError(f"cannot write the session file ({e}); nothing was recorded, try again") from None
         return self.cur
 
-    def __exit__(self, exc_type, exc, tb) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
         if exc_type is None:
             try:
                 self.cur.execute("COMMIT")
@@ -582,7 +587,7 @@ class _WriteTxn:
             raise SessionError(f"cannot write the session file ({exc}); nothing was recorded, try again") from None
 
 
-def _entry(r: tuple) -> Entry:
+def _entry(r: Sequence[Any]) -> Entry:  # a row of the entries table
     ms = None if r[6] is None else tuple(bool(v) for v in json.loads(r[6]))
     return Entry(id=r[0], kind=r[1], bundle=r[2], code=r[3], status=r[4],
                  success=None if r[5] is None else bool(r[5]), milestones=ms, target=r[7],
