@@ -32,13 +32,13 @@ from lbmstats.vocabulary import Correction, Mode
 MAX_POLICIES = 20
 
 
-def default_key_path(session_path: str | os.PathLike) -> Path:
+def default_key_path(session_path: str | os.PathLike[str]) -> Path:
     """session.lbms -> session.key (beside it; hand it to the scientist, not to operators)."""
     p = Path(session_path)
     return p.with_suffix(".key") if p.suffix.lower() != ".key" else p.with_name(p.name + ".key")
 
 
-def load_rubric(path: str | os.PathLike) -> list[str]:
+def load_rubric(path: str | os.PathLike[str]) -> list[str]:
     """Milestone names from a YAML/JSON file: a list of names, or a mapping with key `milestones`."""
     p = Path(path)
     try:
@@ -67,7 +67,7 @@ def load_rubric(path: str | os.PathLike) -> list[str]:
     return names
 
 
-def load_initial_conditions(path: str | os.PathLike, n_bundles: int) -> list[str]:
+def load_initial_conditions(path: str | os.PathLike[str], n_bundles: int) -> list[str]:
     """Initial-condition ids, one per bundle: a text file (one id a line) or a YAML/JSON list."""
     p = Path(path)
     try:
@@ -103,10 +103,10 @@ def bonferroni_alpha(alpha: float, k: int) -> float:
     return bonferroni_pair_level(alpha, k)
 
 
-def make_plan(path: str | os.PathLike, policies: Sequence[str], task: str, n_bundles: int,
+def make_plan(path: str | os.PathLike[str], policies: Sequence[str], task: str, n_bundles: int,
               alpha: float = 0.05, rubric: Sequence[str] | None = None,
               initial_conditions: Sequence[str] | None = None, condition: str = "nominal",
-              mode: Mode = "strict", correction: Correction = "bonferroni", key_path: str | os.PathLike | None = None,
+              mode: Mode = "strict", correction: Correction = "bonferroni", key_path: str | os.PathLike[str] | None = None,
               secret: bytes | None = None) -> dict[str, Any]:
     """Create the session file and the key file; returns the (JSON-able) plan values stored.
 
