@@ -19,6 +19,7 @@ if TYPE_CHECKING:  # rich is imported where a table is drawn (`record` prints on
     from rich.table import Table
 
     from lbmstats.dependence import GroupDependence, PairDependence
+    from lbmstats.vocabulary import Correction, Null
 
 LEVEL = 0.95  # credible level of the per-code posterior intervals shown
 
@@ -58,8 +59,8 @@ def assumptions(plan: Plan) -> dict[str, Any]:
     from lbmstats.dependence import LEVEL as DEP_LEVEL
     from lbmstats.results import CORRECTION_MEANINGS, LETTERS, MODES, NULLS
 
-    null = getattr(plan, "null", "independent")
-    correction = getattr(plan, "correction", "bonferroni")
+    null: Null = getattr(plan, "null", "independent")
+    correction: Correction = getattr(plan, "correction", "bonferroni")
     return {
         "null": null, "null_meaning": NULLS.get(null, null),
         "mode": plan.mode, "mode_meaning": MODES.get(plan.mode, plan.mode),
