@@ -5,11 +5,21 @@ from __future__ import annotations
 import sys
 from enum import Enum
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Callable, Iterable, Optional, TypeVar
 
 import typer
 
 from lbmstats.errors import UserError
+
+if TYPE_CHECKING:
+    import os
+
+    import pandas as pd
+    from rich.console import Console
+
+    from lbmstats.atomic import Writer
+
+_T = TypeVar("_T")
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode=None,  # plain click help: wraps at 80 columns, never cuts option names
@@ -143,10 +153,12 @@ def compare(
         text = report.to_csv(result)
     else:
         text = None
-    writes, what = {}, {}
+    # keyed like atomic_write_many's mappings (a dict's key type is invariant)
+    writes: dict[str | os.PathLike[str], Writer] = {}
+    labels: dict[str | os.PathLike[str], str] = {}
     if output is not None:
         content = (text if text is not None else report.to_table_text(result)).encode()
-        writes[output], what[output] = (lambda f: f.write(content)), "--output"
+        writes[output], labels[output] = (lambda f: f.write(content)), "--output"
     if plot is not None:
         from lbmstats.plots import chart_bytes, violin_chart
 
@@ -156,9 +168,9 @@ def compare(
             import altair as alt
             chart = alt.vconcat(chart, violin_chart(result, metric=metrics[1], columns=5))
         picture = chart_bytes(chart, plot.suffix)
-        writes[plot], what[plot] = (lambda f: f.write(picture)), "--plot"
+        writes[plot], labels[plot] = (lambda f: f.write(picture)), "--plot"
     if writes:
-        atomic_write_many(writes, what=what)
+        atomic_write_many(writes, what=labels)
     if output is None:
         if text is not None:
             sys.stdout.write(text)
@@ -260,7 +272,7 @@ def _input_table(rollouts: Optional[Path], example: bool, seed: int, n_max: Opti
     return rollouts
 
 
-def _read_or_suggest_import(path: Path, outer):
+def _read_or_suggest_import(path: Path, outer: Optional[list[str]]) -> pd.DataFrame:
     """read_rollouts (refusing a table without any ok rollout), and where the file is another
     tool's format, say which importer reads it."""
     from lbmstats.errors import RolloutTableError
@@ -299,13 +311,13 @@ def _output_format(fmt: Optional[Format], output: Optional[Path]) -> Format:
     return fmt
 
 
-def _progress(description: str):
+def _progress(description: str) -> Callable[[Iterable[_T]], Iterable[_T]]:
     from rich.progress import track
 
     return lambda items: track(items, description=description, console=_stderr_console(), transient=True)
 
 
-def _stderr_console():
+def _stderr_console() -> Console:
     from rich.console import Console
 
     return Console(stderr=True)
