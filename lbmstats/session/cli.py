@@ -15,12 +15,21 @@ import socket
 import sys
 from enum import Enum
 from pathlib import Path
-from typing import List, Optional
+from typing import TYPE_CHECKING, Any, List, Optional, TypedDict
 
 import typer
 
 from lbmstats.session.errors import SessionError
 from lbmstats.session.parse import outcome_contradiction
+
+if TYPE_CHECKING:
+    from rich.console import Console
+
+    from lbmstats.session.export import Export
+    from lbmstats.session.model import Entry
+    from lbmstats.session.state import SessionState
+    from lbmstats.session.store import SessionStore
+    from lbmstats.vocabulary import Correction
 
 
 class OutFormat(str, Enum):
@@ -39,7 +48,7 @@ class FailStatus(str, Enum):
     invalid = "invalid"
 
 
-def _console():
+def _console() -> Console:
     from rich.console import Console
 
     return Console(highlight=False)
@@ -59,13 +68,13 @@ def _default_station() -> str:
     return os.environ.get("LBMSTATS_STATION") or socket.gethostname() or "unknown"
 
 
-def _open(path: Path):
+def _open(path: Path) -> SessionStore:
     from lbmstats.session.store import SessionStore
 
     return SessionStore(path)
 
 
-def _emit_json(obj) -> None:
+def _emit_json(obj: object) -> None:
     sys.stdout.write(json.dumps(obj, indent=2) + "\n")
 
 
@@ -125,7 +134,7 @@ def plan_cmd(
 
 
 def _policy_list(raw: list[str]) -> list[str]:
-    names = []
+    names: list[str] = []
     for item in raw:
         if item.startswith("-"):
             raise SessionError(f"unexpected option '{item}'")
@@ -247,20 +256,31 @@ def record_cmd(
                 console.print(line, markup=False)
 
 
-def _log_info(store) -> dict:
+class _LogInfo(TypedDict):
+    """What `status` says of the verified log (its JSON "log" object)."""
+
+    verified: bool
+    entries: int
+    head_entry: int
+    head: str
+    plan_hash: str
+    key_fingerprint: str
+
+
+def _log_info(store: SessionStore) -> _LogInfo:
     """The verified hash chain: entries, the last entry's id and hash (note it to anchor the log)."""
     head_id, head = store.head()
     return {"verified": True, "entries": len(store.entries()), "head_entry": head_id, "head": head,
             "plan_hash": store.plan.plan_hash, "key_fingerprint": store.plan.key_fingerprint}
 
 
-def _log_line(log: dict) -> str:
+def _log_line(log: _LogInfo) -> str:
     where = f"entry #{log['head_entry']}" if log["head_entry"] else "the plan"
     return (f"log: {log['entries']} entries, hash chain verified; head ({where}) {log['head'][:16]}; "
             f"key fingerprint {log['key_fingerprint']}")
 
 
-def _check_anchor(store, anchor: str) -> None:
+def _check_anchor(store: SessionStore, anchor: str) -> None:
     """`--expect-head N:HASH`: entry #N (0: the plan) must still have the hash noted earlier."""
     n, sep, want = anchor.partition(":")
     want = want.strip().lower()
@@ -328,9 +348,10 @@ def unblind_cmd(
     with _open(session) as store:
         skey = load_key(key)
         store.check_key(skey)
-        result = {}
+        exported: dict[str, Export] = {}  # set inside the write transaction
+        logged: dict[str, str] = {}
 
-        def prepare(state) -> dict:  # runs inside the write transaction of the unblind entry
+        def prepare(state: SessionState) -> dict[str, Any]:  # runs inside the write transaction of the unblind entry
             if not state.finished and not force:
                 raise SessionError(f"{session}: the session is not finished ({state.counted} of {store.plan.n_max} "
                                    "bundles, some pairs undecided); pass --force to unblind anyway")
@@ -338,16 +359,16 @@ def unblind_cmd(
                                key_fingerprint=skey.fingerprint)
             if exp.table.empty:
                 raise SessionError(f"{session}: no recorded outcomes to export")
-            result["exp"] = exp
+            exported["exp"] = exp
             return {"output": str(output), "rows": int(len(exp.table)), "bundles": state.counted}
 
-        def write(entry, head: str) -> None:
-            result["exp"].table["log_head"] = head
-            result["head"] = head
-            write_rollouts(result["exp"].table, output)
+        def write(entry: Entry, head: str) -> None:
+            exported["exp"].table["log_head"] = head
+            logged["head"] = head
+            write_rollouts(exported["exp"].table, output)
 
         entry = store.unblind(skey, evaluator or _default_evaluator(), prepare, write)
-        exp = result["exp"]
+        exp = exported["exp"]
         from rich.table import Table
         from rich.text import Text
 
@@ -364,7 +385,7 @@ def unblind_cmd(
             console.print(f"left out {exp.left_out} rollout(s) of bundles that did not enter the live tests "
                           "(--include-incomplete exports them)", markup=False)
         console.print(f"unblinding logged as entry #{entry.id}, countersigned with key {skey.fingerprint}; "
-                      f"log head {result['head'][:16]}", markup=False)
+                      f"log head {logged['head'][:16]}", markup=False)
 
 
 def power_cmd(
@@ -406,6 +427,7 @@ def power_cmd(
             res = least_n_max(pa, pb, target_power, k=policies, alpha=alpha,
                               progress=lambda n: prog.update(task, description=f"trying n_max={n}"))
     else:
+        assert n_max is not None  # exactly one of --n-max and --target-power (checked above)
         res = pair_power(pa, pb, n_max, k=policies, alpha=alpha)
     if fmt is OutFormat.json:
         d = res.to_dict()
@@ -429,7 +451,8 @@ def power_cmd(
         typer.echo(line)
 
 
-def _session_power_cmd(p: str, n_max, alpha, target_power, correction, sessions, seed, fmt) -> None:
+def _session_power_cmd(p: str, n_max: Optional[int], alpha: float, target_power: Optional[float],
+                       correction: Correction, sessions: Optional[int], seed: int, fmt: OutFormat) -> None:
     from lbmstats.session.power import least_n_max_session, session_power
 
     try:
@@ -445,6 +468,7 @@ def _session_power_cmd(p: str, n_max, alpha, target_power, correction, sessions,
                                       n_sessions=sessions or 5000, seed=seed,
                                       progress=lambda n: prog.update(task, description=f"trying n_max={n}"))
     else:
+        assert n_max is not None  # exactly one of --n-max and --target-power (checked by power_cmd)
         res = session_power(rates, n_max, alpha=alpha, correction=correction, n_sessions=sessions or 20000, seed=seed)
     if fmt is OutFormat.json:
         d = res.to_dict()
@@ -475,7 +499,7 @@ def _session_power_cmd(p: str, n_max, alpha, target_power, correction, sessions,
         typer.echo(line)
 
 
-def _stderr_console():
+def _stderr_console() -> Console:
     from rich.console import Console
 
     return Console(stderr=True)
