@@ -9,11 +9,19 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Callable, Optional
+from typing import TYPE_CHECKING, Annotated, Callable, Optional
 
 import typer
 
 from lbmstats.errors import UserError
+
+if TYPE_CHECKING:
+    import os
+
+    import pandas as pd
+
+    from lbmstats.atomic import Writer
+    from lbmstats.io._common import ImportResult
 
 import_app = typer.Typer(help="Import evaluation results of other tools into a rollout table "
                          "(docs/importers.md).", no_args_is_help=True, rich_markup_mode=None)
@@ -26,8 +34,13 @@ Policies = Annotated[Optional[list[str]], typer.Option(
     "name of the file's folder.")]
 
 
-def _run(files: list[Path], output: Path, build: Callable[[], object],
-         extras: dict[Path, tuple[str, Callable[[object], bytes]]] | None = None) -> None:
+def _bytes_writer(data: bytes) -> Writer:
+    """The atomic_write_many writer of `data` (bound now, not when the loop has moved on)."""
+    return lambda f: f.write(data)
+
+
+def _run(files: list[Path], output: Path, build: Callable[[], ImportResult],
+         extras: dict[Path, tuple[str, Callable[[ImportResult], bytes]]] | None = None) -> None:
     """Build the ImportResult, validate it, and write it (and `extras`: {path: (flag, render)})
     all-or-nothing, every output path checked before any input is read."""
     import pyarrow.parquet as pq
@@ -52,11 +65,12 @@ def _run(files: list[Path], output: Path, build: Callable[[], object],
         source = str(files[0]) if len(files) == 1 else f"the table of {len(files)} files ({files[0]}, ...)"
         df = validate_rollouts(result.df, source=source, group_by=result.group_by)
         table = to_arrow(df)
-        writes: dict[Path, Callable] = {output: lambda f: pq.write_table(table, f)}
-        what = {output: "-o"}
+        # keyed like atomic_write_many's mappings (a dict's key type is invariant)
+        writes: dict[str | os.PathLike[str], Writer] = {output: lambda f: pq.write_table(table, f)}
+        what: dict[str | os.PathLike[str], str] = {output: "-o"}
         for path, (flag, render) in extras.items():
             data = render(result)
-            writes[path], what[path] = (lambda f, d=data: f.write(d)), flag
+            writes[path], what[path] = _bytes_writer(data), flag
         atomic_write_many(writes, what=what)
     except UserError as e:
         print(error_line("lbmstats", e), file=sys.stderr)
@@ -99,9 +113,9 @@ def dryad(
     from lbmstats.io._common import ImportResult
     from lbmstats.io.dryad import grouping, published_letters, read_dryad
 
-    refs = []
+    refs: list[pd.DataFrame] = []
 
-    def build():
+    def build() -> ImportResult:
         frames = []
         for f in files:
             frames.append(read_dryad(f))
@@ -117,12 +131,13 @@ def dryad(
                 df[col] = df[col].fillna(fill)
         return ImportResult(df, group_by=grouping(df))
 
-    def letters_csv(result) -> bytes:
+    def letters_csv(result: ImportResult) -> bytes:
         from lbmstats.safecsv import guard_frame
 
         return guard_frame(pd.concat(refs, ignore_index=True)).to_csv(index=False).encode()
 
-    extras = {letters: ("--letters", letters_csv)} if letters is not None else None
+    extras: dict[Path, tuple[str, Callable[[ImportResult], bytes]]] | None = (
+        {letters: ("--letters", letters_csv)} if letters is not None else None)
     if letters is not None and letters.suffix.lower() != ".csv":
         from lbmstats.entry import error_line
 
@@ -191,7 +206,7 @@ def table(
     """Any CSV or JSON Lines table, with a column mapping to the rollout schema."""
     from lbmstats.io.table import parse_map, parse_outcomes, read_table_files
 
-    def build():
+    def build() -> ImportResult:
         group_by = [c.strip() for c in by.split(",") if c.strip()] if by else None
         result = read_table_files(files, parse_map(map_), parse_outcomes(outcomes), policy, group_by=group_by)
         if group_by:
