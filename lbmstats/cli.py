@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from enum import Enum
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Iterable, Optional, TypeVar
+from typing import TYPE_CHECKING, Annotated, Callable, Iterable, Optional, TypeVar
 
 import typer
 
@@ -18,6 +18,7 @@ if TYPE_CHECKING:
     from rich.console import Console
 
     from lbmstats.atomic import Writer
+    from lbmstats.compare import CompareSettings
 
 _T = TypeVar("_T")
 
@@ -85,27 +86,69 @@ class Format(str, Enum):
     csv = "csv"
 
 
+# The analysis options `compare` and `report` share: declared once, so their meaning cannot drift.
+RolloutsArg = Annotated[Optional[Path], typer.Argument(help="Rollout table: .parquet, .csv, .jsonl or a folder of parts.")]
+ExampleOpt = Annotated[bool, typer.Option("--example", help="Use the example table that ships with lbmstats.")]
+MetricOpt = Annotated[Metric, typer.Option(help="auto = both when the table has task_completion.")]
+AlphaOpt = Annotated[float, typer.Option(help="Family-wise error rate per group (over all its pairs).")]
+ByOpt = Annotated[Optional[str], typer.Option(
+    help="Outer grouping columns, comma-separated (default domain,condition); task is always innermost.")]
+TestOpt = Annotated[Test, typer.Option(
+    help="Success test: lai (sequential, paired), barnard (exact, unpaired), mcnemar (exact, paired).")]
+CorrectionOpt = Annotated[Optional[Correction], typer.Option(
+    help="Multiplicity correction over a group's pairs (default: a session export's session_correction, "
+         "else bonferroni). For Lai, holm/shaffer pass a decided pair's level on to the rest.")]
+OverrideOpt = Annotated[bool, typer.Option(
+    "--override-session-correction",
+    help="Analyse a session export under another --correction than it was planned with.")]
+ModeOpt = Annotated[Mode, typer.Option(
+    help="Lai calibration: strict (any false declaration <= alpha) or per-direction.")]
+NullOpt = Annotated[Null, typer.Option(
+    help="Lai null: independent (worst case p=1/2) or discordant (any within-pair dependence).")]
+NMaxOpt = Annotated[Optional[int], typer.Option(
+    "--n-max", help="Lai budget in pairs (default: the pairs available, or the session_n_max column of a "
+                    "session export).")]
+LevelOpt = Annotated[float, typer.Option(help="Credible level of the intervals.")]
+SeedOpt = Annotated[int, typer.Option(help="Seed of the Dirichlet posterior draws (task completion).")]
+TcPriorOpt = Annotated[TcPrior, typer.Option(
+    "--tc-prior", help="Prior of the mean task completion: perks (Dirichlet 1/K, measured coverage of its 95% "
+                       "interval 0.927-0.963), uniform (the paper's Dirichlet(1,...,1)) or bootstrap (Bayesian "
+                       "bootstrap); docs/posteriors.md.")]
+NoAggregateOpt = Annotated[bool, typer.Option("--no-aggregate", help="Skip the pooled aggregate per outer group.")]
+
+
+def _settings(rollouts: Path, metric: Metric, alpha: float, by: Optional[str], test: Test,
+              correction: Optional[Correction], override_session_correction: bool, mode: Mode, null: Null,
+              n_max: Optional[int], level: float, seed: int, tc_prior: TcPrior, no_aggregate: bool) -> CompareSettings:
+    """The one CompareSettings of a `compare` or `report` run (validated before the table is read)."""
+    from lbmstats.compare import CompareSettings
+
+    outer = [c.strip() for c in by.split(",") if c.strip()] if by else None
+    return CompareSettings(
+        metric=metric.value, alpha=alpha, by=outer, test=test.value,
+        correction=correction.value if correction is not None else None,
+        override_session_correction=override_session_correction, mode=mode.value, null=null.value, level=level,
+        seed=seed, n_max=n_max, aggregate=not no_aggregate, tc_prior=tc_prior.value, source=str(rollouts),
+        progress=_progress("comparing groups") if sys.stderr.isatty() else None)
+
+
 @app.command()
 def compare(
-    rollouts: Optional[Path] = typer.Argument(None, help="Rollout table: .parquet, .csv, .jsonl or a folder of parts."),
-    example: bool = typer.Option(False, "--example", help="Use the example table that ships with lbmstats."),
-    metric: Metric = typer.Option(Metric.auto, help="auto = both when the table has task_completion."),
-    alpha: float = typer.Option(0.05, help="Family-wise error rate per group (over all its pairs)."),
-    by: Optional[str] = typer.Option(None, help="Outer grouping columns, comma-separated (default domain,condition); task is always innermost."),
-    test: Test = typer.Option(Test.lai, help="Success test: lai (sequential, paired), barnard (exact, unpaired), mcnemar (exact, paired)."),
-    correction: Optional[Correction] = typer.Option(
-        None, help="Multiplicity correction over a group's pairs (default: a session export's "
-        "session_correction, else bonferroni). For Lai, holm/shaffer pass a decided pair's level on to the rest."),
-    override_session_correction: bool = typer.Option(
-        False, "--override-session-correction",
-        help="Analyse a session export under another --correction than it was planned with."),
-    mode: Mode = typer.Option(Mode.strict, help="Lai calibration: strict (any false declaration <= alpha) or per-direction."),
-    null: Null = typer.Option(Null.independent, help="Lai null: independent (worst case p=1/2) or discordant (any within-pair dependence)."),
-    n_max: Optional[int] = typer.Option(None, "--n-max", help="Lai budget in pairs (default: the pairs available, or the session_n_max column of a session export)."),
-    level: float = typer.Option(0.95, help="Credible level of the intervals."),
-    seed: int = typer.Option(0, help="Seed of the Dirichlet posterior draws (task completion)."),
-    tc_prior: TcPrior = typer.Option(TcPrior.perks, "--tc-prior", help="Prior of the mean task completion: perks (Dirichlet 1/K, measured coverage of its 95% interval 0.927-0.963), uniform (the paper's Dirichlet(1,...,1)) or bootstrap (Bayesian bootstrap); docs/posteriors.md."),
-    no_aggregate: bool = typer.Option(False, "--no-aggregate", help="Skip the pooled aggregate per outer group."),
+    rollouts: RolloutsArg = None,
+    example: ExampleOpt = False,
+    metric: MetricOpt = Metric.auto,
+    alpha: AlphaOpt = 0.05,
+    by: ByOpt = None,
+    test: TestOpt = Test.lai,
+    correction: CorrectionOpt = None,
+    override_session_correction: OverrideOpt = False,
+    mode: ModeOpt = Mode.strict,
+    null: NullOpt = Null.independent,
+    n_max: NMaxOpt = None,
+    level: LevelOpt = 0.95,
+    seed: SeedOpt = 0,
+    tc_prior: TcPriorOpt = TcPrior.perks,
+    no_aggregate: NoAggregateOpt = False,
     fmt: Optional[Format] = typer.Option(None, "--format", help="Output format (default: from the -o suffix .json/.csv, else table)."),
     output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the output to this file (atomic)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Write violin plots: .html (offline), .svg or .png."),
@@ -116,7 +159,6 @@ def compare(
     """Compare all policies of each (domain, condition, task) group, with letters."""
     from lbmstats import report
     from lbmstats.atomic import atomic_write_many, check_output_path
-    from lbmstats.compare import CompareSettings
     from lbmstats.compare import compare as run_compare
 
     rollouts = _input_table(rollouts, example, seed, n_max)
@@ -130,12 +172,8 @@ def compare(
     outer = [c.strip() for c in by.split(",") if c.strip()] if by else None
     if (against is not None or summary) and fmt is not Format.table:
         raise UserError("--against and --summary print text: use them with --format table")
-    settings = CompareSettings(
-        metric=metric.value, alpha=alpha, by=outer, test=test.value,
-        correction=correction.value if correction is not None else None,
-        override_session_correction=override_session_correction, mode=mode.value, null=null.value, level=level,
-        seed=seed, n_max=n_max, aggregate=not no_aggregate, tc_prior=tc_prior.value, source=str(rollouts),
-        progress=_progress("comparing groups") if sys.stderr.isatty() else None)
+    settings = _settings(rollouts, metric, alpha, by, test, correction, override_session_correction, mode, null,
+                         n_max, level, seed, tc_prior, no_aggregate)
     df = _read_or_suggest_import(rollouts, outer)
     if against is not None:  # a bad letters table fails before the comparison runs
         from lbmstats.against import read_letters
@@ -195,37 +233,31 @@ class YRange(str, Enum):
 
 @app.command()
 def report(
-    rollouts: Optional[Path] = typer.Argument(None, help="Rollout table: .parquet, .csv, .jsonl or a folder of parts."),
+    rollouts: RolloutsArg = None,
     output: Path = typer.Option(..., "--output", "-o", help="The page (.html), or the stem of the figures "
                                 "(report.pdf -> report-success.pdf, ...) with --format pdf|png|svg."),
-    example: bool = typer.Option(False, "--example", help="Use the example table that ships with lbmstats."),
+    example: ExampleOpt = False,
     fmt: ReportFormat = typer.Option(ReportFormat.html, "--format", help="html: one offline page; "
                                      "pdf, png, svg: the figures only (vl-convert)."),
-    metric: Metric = typer.Option(Metric.auto, help="auto = both when the table has task_completion."),
-    alpha: float = typer.Option(0.05, help="Family-wise error rate per group (over all its pairs)."),
-    by: Optional[str] = typer.Option(None, help="Outer grouping columns, comma-separated (default domain,condition)."),
-    test: Test = typer.Option(Test.lai, help="Success test: lai, barnard or mcnemar."),
-    correction: Optional[Correction] = typer.Option(
-        None, help="Multiplicity correction over a group's pairs (default: a session export's "
-        "session_correction, else bonferroni)."),
-    override_session_correction: bool = typer.Option(
-        False, "--override-session-correction",
-        help="Analyse a session export under another --correction than it was planned with."),
-    mode: Mode = typer.Option(Mode.strict, help="Lai calibration: strict or per-direction."),
-    null: Null = typer.Option(Null.independent, help="Lai null: independent or discordant."),
-    n_max: Optional[int] = typer.Option(None, "--n-max", help="Lai budget in pairs (default: the pairs available)."),
-    level: float = typer.Option(0.95, help="Credible level of the intervals."),
-    seed: int = typer.Option(0, help="Seed of the Dirichlet posterior draws (task completion)."),
-    tc_prior: TcPrior = typer.Option(TcPrior.perks, "--tc-prior", help="Prior of the mean task completion: "
-                                     "perks, uniform (the paper's) or bootstrap; docs/posteriors.md."),
-    no_aggregate: bool = typer.Option(False, "--no-aggregate", help="Skip the pooled aggregate per outer group."),
+    metric: MetricOpt = Metric.auto,
+    alpha: AlphaOpt = 0.05,
+    by: ByOpt = None,
+    test: TestOpt = Test.lai,
+    correction: CorrectionOpt = None,
+    override_session_correction: OverrideOpt = False,
+    mode: ModeOpt = Mode.strict,
+    null: NullOpt = Null.independent,
+    n_max: NMaxOpt = None,
+    level: LevelOpt = 0.95,
+    seed: SeedOpt = 0,
+    tc_prior: TcPriorOpt = TcPrior.perks,
+    no_aggregate: NoAggregateOpt = False,
     y_range: YRange = typer.Option(YRange.full, "--y-range", help="Violin y axis: full (0 to 1) or auto (zoomed)."),
     title: str = typer.Option("lbmstats report", help="Title of the page."),
 ) -> None:
     """Write a shareable report: settings, letters, figures, pair tables and a Methods paragraph."""
     from lbmstats import report_html
     from lbmstats.atomic import check_output_path
-    from lbmstats.compare import CompareSettings
     from lbmstats.compare import compare as run_compare
 
     rollouts = _input_table(rollouts, example, seed, n_max)
@@ -233,12 +265,8 @@ def report(
         raise UserError(f"-o {output}: the page is HTML, name it .html (or use --format pdf|png|svg)")
     check_output_path(output, "--output")
     outer = [c.strip() for c in by.split(",") if c.strip()] if by else None
-    settings = CompareSettings(
-        metric=metric.value, alpha=alpha, by=outer, test=test.value,
-        correction=correction.value if correction is not None else None,
-        override_session_correction=override_session_correction, mode=mode.value, null=null.value, level=level,
-        seed=seed, n_max=n_max, aggregate=not no_aggregate, tc_prior=tc_prior.value, source=str(rollouts),
-        progress=_progress("comparing groups") if sys.stderr.isatty() else None)
+    settings = _settings(rollouts, metric, alpha, by, test, correction, override_session_correction, mode, null,
+                         n_max, level, seed, tc_prior, no_aggregate)
     df = _read_or_suggest_import(rollouts, outer)
     result = run_compare(df, settings)
     if fmt is ReportFormat.html:
