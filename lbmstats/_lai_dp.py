@@ -25,9 +25,40 @@ from numba import njit
 @njit(cache=True, nogil=True)
 def absorb(boundary: npt.NDArray[np.int64], q: float, d_stop: int,
            drop_below: float) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float, int]:
-    """Return ``(f_a, f_b, dropped, steps)``: ``f_a[d-1]`` = P(declare "a>b" exactly at the d-th
+    """First-passage law of the discordant walk through the Lai rejection region.
+
+    Return ``(f_a, f_b, dropped, steps)``: ``f_a[d-1]`` = P(declare "a>b" exactly at the d-th
     discordant pair), likewise ``f_b``, for d <= ``d_stop``; ``dropped`` the mass removed by
-    ``drop_below``; ``steps`` the number of steps actually taken (the walk may be absorbed early)."""
+    ``drop_below``; ``steps`` the number of steps actually taken (the walk may be absorbed early).
+
+    Parameters
+    ----------
+    boundary : ndarray of int64, shape (n_max,)
+        ``boundary[d-1]`` is the critical count k*(d) after d discordant pairs: "a>b" is declared
+        when A has won ``w >= k*(d)`` of them, "b>a" when ``d - w >= k*(d)``; 0 means no decision
+        is possible at d.
+    q : float
+        The probability that A wins a discordant pair (B wins with ``1 - q``); ``q = 0.5`` is the
+        null of equal success rates.
+    d_stop : int
+        Stop after this many discordant pairs (at most ``n_max``).
+    drop_below : float
+        Live states at the edges of the support with probability below this value are removed and
+        counted in ``dropped``; 0 keeps everything (exact).
+
+    Returns
+    -------
+    f_a : ndarray of float64, shape (n_max,)
+        ``f_a[d-1]`` = P(declare "a>b" exactly at the d-th discordant pair); zero beyond the steps
+        taken.
+    f_b : ndarray of float64, shape (n_max,)
+        The same for "b>a".
+    dropped : float
+        Total probability removed by `drop_below`; the true absorption probabilities are at most
+        the returned ones plus this.
+    steps : int
+        The number of discordant pairs actually processed.
+    """
     n_max = boundary.shape[0]
     f_a = np.zeros(n_max)
     f_b = np.zeros(n_max)
