@@ -124,12 +124,49 @@ class GroupDependence:
 
 
 def pair_dependence(xa: Any, xb: Any) -> PairDependence:
-    """Tables and exact tests of one pair (xa[i], xb[i] = outcomes of A and B on pair i)."""
+    """Tables and exact tests of one pair (xa[i], xb[i] = outcomes of A and B on pair i).
+
+    Parameters
+    ----------
+    xa, xb : array_like of bool, shape (n,)
+        Success (true) or failure of policies A and B on the n pairs (pair i: the same initial
+        condition); converted with ``np.asarray(..., dtype=bool)``.
+
+    Returns
+    -------
+    PairDependence
+        The 2x2 table and the two one-sided exact p-values testing the default (independent)
+        null: Fisher's test of negative association (odds ratio < 1) and the binomial test of a
+        discordance rate above 1/2. With n = 0 both p-values are 1.
+
+    Raises
+    ------
+    ValueError
+        `xa` and `xb` are not 1-d arrays of equal length.
+    """
     return pair_dependences([(xa, xb)])[0]
 
 
 def pair_dependences(pairs: Sequence[tuple[Any, Any]]) -> list[PairDependence]:
-    """`pair_dependence` of several pairs (the tables in one array pass)."""
+    """`pair_dependence` of several pairs (the tables in one array pass).
+
+    Parameters
+    ----------
+    pairs : sequence of (xa, xb)
+        For each pair of policies, the 1-d boolean outcome arrays of A and B over its paired
+        rollouts (as in :func:`pair_dependence`).
+
+    Returns
+    -------
+    list of PairDependence
+        One per entry of `pairs`, in order; empty for empty input. The p-values are not adjusted
+        for multiplicity (see :func:`group_dependence`).
+
+    Raises
+    ------
+    ValueError
+        Some `xa` and `xb` are not 1-d arrays of equal length.
+    """
     from scipy import special
 
     if not pairs:
@@ -189,6 +226,24 @@ def group_dependence(checks: dict[tuple[str, str], PairDependence], level: float
     it contradicts the null's assumption only for a pair not shown different: for decided pairs
     that test's rejection is dropped (the Holm family stays the fixed 2m tests, so dropping
     flags keeps the level). Negative dependence is judged given the margins and counts for every pair.
+
+    Parameters
+    ----------
+    checks : dict of (str, str) to PairDependence
+        The exact tests of each pair (a, b) of the group, from :func:`pair_dependences`.
+    level : float, default LEVEL (0.05)
+        Family-wise error rate of the diagnostic over the group's 2m tests: under the null
+        (and both tests being conservative) the group is flagged with probability at most `level`.
+    decided : set of (str, str), default empty
+        Pairs the sequential test declared different; their "discordance above 1/2" rejection is
+        not flagged (the Holm family is unchanged).
+
+    Returns
+    -------
+    GroupDependence
+        Holm-adjusted p-values per pair (negative dependence, discordance above 1/2) and the
+        flags: every test with adjusted p <= `level`, except those dropped for `decided` pairs.
+        ``contradicts_null`` is true when any flag remains.
     """
     keys = list(checks)
     raw = [p for k in keys for p in (checks[k].p_negative, checks[k].p_above_half)]
@@ -207,8 +262,22 @@ def group_dependence(checks: dict[tuple[str, str], PairDependence], level: float
 
 
 def holm_adjust(p: Sequence[float] | npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """Holm's step-down adjusted p-values (equal to statsmodels' multipletests(method="holm"),
-    which the tests check; written out because that call costs far more than the arithmetic)."""
+    """Holm's step-down adjusted p-values.
+
+    Equal to statsmodels' multipletests(method="holm"), which the tests check; written out
+    because that call costs far more than the arithmetic.
+
+    Parameters
+    ----------
+    p : sequence of float or ndarray
+        Raw p-values of the family.
+
+    Returns
+    -------
+    ndarray of float64
+        Adjusted p-values in the input order: rejecting every hypothesis whose adjusted p is
+        <= alpha controls the family-wise error rate at alpha under any dependence. Capped at 1.
+    """
     pv = np.asarray(p, dtype=np.float64)
     order = np.argsort(pv, kind="stable")
     steps = np.sort(pv) * (len(pv) - np.arange(len(pv)))
