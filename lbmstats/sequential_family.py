@@ -116,14 +116,47 @@ class Ladder:
     @classmethod
     def frozen(cls, boundary: npt.ArrayLike, alpha: float, m: int, mode: Mode, null: Null,
                type_one_error: float) -> "Ladder":
-        """A one-level (Bonferroni) ladder from a boundary frozen elsewhere (a session plan)."""
+        """A one-level (Bonferroni) ladder from a boundary frozen elsewhere (a session plan).
+
+        Parameters
+        ----------
+        boundary : array_like of int, shape (n_max,)
+            The frozen rejection boundary k*(n), n = 1..n_max (0: no rejection at n).
+        alpha : float
+            The family-wise level of the whole family.
+        m : int
+            The number of pairs sharing `alpha`; the ladder's one level is alpha/m.
+        mode : {"strict", "per-direction"}
+            How the boundary's error is counted (both sides together, or each side).
+        null : {"independent", "discordant"}
+            The null the boundary was calibrated under.
+        type_one_error : float
+            The boundary's exact worst-case null error as computed elsewhere; recorded as given,
+            not recomputed.
+
+        Returns
+        -------
+        Ladder
+            A read-only, one-level ``bonferroni`` ladder.
+        """
         b = np.asarray(boundary, dtype=np.int64)[None, :].copy()
         b.setflags(write=False)
         return cls(b.shape[1], float(alpha), int(m), mode, null, "bonferroni",
                    (bonferroni_level(float(alpha), m),), b, (float(type_one_error),), (False,))
 
     def index_of_divisor(self, j: int) -> int:
-        """Row of the level alpha/j (j = number of pairs sharing alpha); bonferroni: always 0."""
+        """Row of the level alpha/j (j = number of pairs sharing alpha); bonferroni: always 0.
+
+        Parameters
+        ----------
+        j : int
+            The current divisor of alpha (e.g. Holm's number of undecided pairs); clipped to 1..m.
+
+        Returns
+        -------
+        int
+            The index into ``levels``/``boundaries`` of the level alpha/j.
+        """
         if self.correction == "bonferroni":
             return 0
         return self.m - max(1, min(int(j), self.m))
@@ -150,7 +183,38 @@ def _contains(big: npt.NDArray[np.int64], small: npt.NDArray[np.int64]) -> bool:
 @functools.lru_cache(maxsize=128)
 def ladder(n_max: int, alpha: float, m: int, correction: Correction = "holm", mode: Mode = "strict",
            null: Null = "independent") -> Ladder:
-    """The nested ladder of Lai boundaries for a family of ``m`` pairs (see the module docstring)."""
+    """The nested ladder of Lai boundaries for a family of ``m`` pairs (see the module docstring).
+
+    Cached (``functools.lru_cache``): equal arguments return the same read-only object.
+
+    Parameters
+    ----------
+    n_max : int
+        Each pair's budget of paired observations.
+    alpha : float
+        The family-wise error rate to control over the ``m`` pairs.
+    m : int
+        The number of pairs in the family (k(k-1)/2 for k policies).
+    correction : {"bonferroni", "holm", "shaffer"}, default "holm"
+        The multiplicity correction: ``bonferroni`` gives the single level alpha/m; ``holm`` and
+        ``shaffer`` need every level alpha/j, j = m..1.
+    mode : {"strict", "per-direction"}, default "strict"
+        Whether each region's level bounds the error of both sides together (strict) or of each
+        side separately.
+    null : {"independent", "discordant"}, default "independent"
+        The null each region is calibrated under (docs/lai.md).
+
+    Returns
+    -------
+    Ladder
+        Nested regions, each with exact worst-case null error <= its level (``errors``), and
+        ``adjusted`` marking the rungs that were shrunk to keep the nesting.
+
+    Raises
+    ------
+    ValueError
+        `correction` is unknown or ``m < 1``.
+    """
     from lbmstats.lai import boundary_for_c, calibrate
 
     if correction not in FAMILY_CORRECTIONS:
@@ -216,6 +280,26 @@ def batch_crossings(xa: npt.ArrayLike, xb: npt.ArrayLike, lad: Ladder) -> tuple[
     after the d-th discordant pair with w wins for one side is in region r iff
     ``boundaries[r][d-1] > 0`` and ``w >= boundaries[r][d-1]``; concordant pairs do not move the state,
     exactly as in :class:`lbmstats.lai.LaiTest`. Regions are nested, so tau is nonincreasing in r.
+
+    Parameters
+    ----------
+    xa, xb : array_like of bool, shape (S, T) or (T,)
+        Paired successes of A and B; row s is one path, column t its t-th paired observation.
+        A 1-d input is one path.
+    lad : Ladder
+        The nested regions to test against.
+
+    Returns
+    -------
+    tau : ndarray of int64, shape (S, L)
+        0-based index of the first pair inside region r, or ``NEVER``.
+    side : ndarray of int64, shape (S, L)
+        +1 ("a>b"), -1 ("b>a") or 0 (never).
+
+    Raises
+    ------
+    ValueError
+        T exceeds the ladder's ``n_max``.
     """
     xa = np.atleast_2d(np.asarray(xa, dtype=bool))
     xb = np.atleast_2d(np.asarray(xb, dtype=bool))
@@ -288,7 +372,27 @@ def _outside_table_cached(raw: bytes, shape: tuple[int, int], n_t: int) -> npt.N
 
 
 def path_crossings(xa: npt.ArrayLike, xb: npt.ArrayLike, lad: Ladder) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-    """:func:`batch_crossings` for one path: ``(tau, side)`` of length L."""
+    """:func:`batch_crossings` for one path: ``(tau, side)`` of length L.
+
+    Parameters
+    ----------
+    xa, xb : array_like of bool, shape (T,)
+        One pair's paired successes of A and B, in evaluation order.
+    lad : Ladder
+        The nested regions to test against.
+
+    Returns
+    -------
+    tau : ndarray of int64, shape (L,)
+        0-based index of the first pair inside each region, or ``NEVER``.
+    side : ndarray of int64, shape (L,)
+        +1 ("a>b"), -1 ("b>a") or 0 (never).
+
+    Raises
+    ------
+    ValueError
+        T exceeds the ladder's ``n_max``.
+    """
     tau, side = batch_crossings(np.asarray(xa, dtype=bool)[None, :], np.asarray(xb, dtype=bool)[None, :], lad)
     return tau[0], side[0]
 
@@ -333,6 +437,26 @@ def shaffer_bound(k: int, pairs: Sequence[tuple[int, int]],
 
     The truly equal pairs are the within-block pairs of a partition of the k policies into blocks
     of equal policies; a rejected pair cannot lie inside a block (Shaffer 1986).
+
+    Parameters
+    ----------
+    k : int
+        The number of policies (at most ``MAX_SHAFFER_POLICIES``).
+    pairs : sequence of (int, int)
+        Each pair's two policy indices in 0..k-1.
+    rejected : sequence of bool
+        Per pair (same order as `pairs`): already declared different.
+
+    Returns
+    -------
+    int
+        t(R): the largest number of pairs that can still be true nulls; Shaffer's level for the
+        undecided pairs is alpha/t(R).
+
+    Raises
+    ------
+    ValueError
+        ``k > MAX_SHAFFER_POLICIES`` (the partitions are enumerated).
     """
     if k > MAX_SHAFFER_POLICIES:
         raise ValueError(f"shaffer supports at most {MAX_SHAFFER_POLICIES} policies per group (got {k})")
@@ -358,7 +482,32 @@ def _shaffer_mask_table(k: int, pairs: tuple[tuple[int, int], ...]) -> npt.NDArr
 
 def level_index_fn(correction: Correction, m: int, k: int | None = None,
                    pairs: Sequence[tuple[int, int]] | None = None) -> Callable[[npt.NDArray[np.bool_]], npt.NDArray[np.int64]]:
-    """divisor(decided) -> j: the current level alpha/j of a family, for decided masks (S, m)."""
+    """divisor(decided) -> j: the current level alpha/j of a family, for decided masks (S, m).
+
+    Parameters
+    ----------
+    correction : {"bonferroni", "holm", "shaffer"}
+        ``bonferroni``: j = m always; ``holm``: j = the number of undecided pairs; ``shaffer``:
+        j = t(R), the most pairs that can be truly equal given the decided ones
+        (:func:`shaffer_bound`).
+    m : int
+        The number of pairs in the family.
+    k : int or None, default None
+        The number of policies; required for ``shaffer``.
+    pairs : sequence of (int, int) or None, default None
+        Each pair's two policy indices; required for ``shaffer``.
+
+    Returns
+    -------
+    callable
+        Maps a boolean array (S, m) of decided pairs to an int64 array (S,) of divisors j.
+
+    Raises
+    ------
+    ValueError
+        `correction` is unknown, or ``shaffer`` lacks `k`/`pairs` or has more than
+        ``MAX_SHAFFER_POLICIES`` policies.
+    """
     if correction == "bonferroni":
         return lambda decided: np.full(decided.shape[0], m, dtype=np.int64)
     if correction == "holm":
@@ -397,6 +546,28 @@ def decide_family(tau: npt.NDArray[np.int64], side: npt.NDArray[np.int64], m: in
     at T, simultaneously, at the level before this round; the levels are then recomputed and the
     round repeats at the same T (the whole-path re-check: a path that crossed the new, larger-level
     region at any earlier time is decided at T), until no pair changes; then time moves on.
+
+    Parameters
+    ----------
+    tau : ndarray of int64, shape (S, m, L)
+        First crossing times (on the common clock) of each pair's ladder regions, or ``NEVER``.
+    side : ndarray of int64, shape (S, m, L)
+        The side of each crossing (+1 "a>b", -1 "b>a").
+    m : int
+        The number of pairs in the family.
+    correction : {"bonferroni", "holm", "shaffer"}
+        The correction the ladder rows belong to (``bonferroni`` has one row).
+    divisor : callable
+        From :func:`level_index_fn`: decided mask (S, m) -> current divisor j (S,).
+
+    Returns
+    -------
+    time : ndarray of int64, shape (S, m)
+        Decision time on the common clock, ``NEVER`` if undecided.
+    side : ndarray of int64, shape (S, m)
+        +1 ("a>b"), -1 ("b>a"), 0 if undecided.
+    div : ndarray of int64, shape (S, m)
+        The divisor j (level alpha/j) at which the pair was decided, or the final j if undecided.
     """
     n_s, n_p, _ = tau.shape
     decided = np.zeros((n_s, n_p), dtype=bool)
@@ -461,6 +632,44 @@ def run_family(paths: Sequence[tuple[npt.ArrayLike, npt.ArrayLike]], n_max: int 
     of combinations(range(k), 2) with k inferred from len(paths)). ladders: one per pair, to use
     boundaries frozen elsewhere (a session's Bonferroni plan) instead of calibrating. All pairs share alpha: m =
     len(paths) pairs. ``bonferroni`` gives exactly LaiTest(n_max, alpha/m).run on every pair.
+
+    Parameters
+    ----------
+    paths : sequence of (xa, xb)
+        Per pair, the boolean paired successes of its two policies, in evaluation order.
+    n_max : int or sequence of int
+        The budget of paired observations (one for all pairs, or one per pair).
+    alpha : float
+        The family-wise error rate controlled over the ``m = len(paths)`` pairs (strongly, under
+        any dependence between pairs; per side in per-direction mode).
+    correction : {"bonferroni", "holm", "shaffer"}, default "holm"
+        How the per-pair level is set from the pairs decided so far (module docstring).
+    mode : {"strict", "per-direction"}, default "strict"
+        Whether the level bounds both directions together or each direction.
+    null : {"independent", "discordant"}, default "independent"
+        The null the boundaries are calibrated under (docs/lai.md).
+    clocks : sequence of array_like of int or None, default None
+        Per pair, the increasing common time of each observation; None: observation i at time i.
+    k : int or None, default None
+        The number of policies (for ``shaffer``); inferred with `pairs` when `pairs` is None.
+    pairs : sequence of (int, int) or None, default None
+        Each pair's two policy indices; default: combinations(range(k), 2).
+    ladders : sequence of Ladder or None, default None
+        One frozen ladder per pair instead of calibrating (must match `correction` and m).
+
+    Returns
+    -------
+    list of FamilyPairOutcome
+        One per pair, in order: the decision, when it stopped, the counts at that point, and the
+        per-pair level and boundary it was decided with.
+
+    Raises
+    ------
+    ValueError
+        The number of budgets or ladders does not match the pairs, ``len(paths)`` is not k(k-1)/2
+        for some k while `pairs` is None, a pair's xa and xb (or its clock) differ in length, a
+        clock is not increasing, a path is longer than its budget, or the ladder cannot be built
+        (see :func:`ladder`, :func:`level_index_fn`).
     """
     m = len(paths)
     if m == 0:
@@ -527,6 +736,29 @@ def shaffer_adjust(p_values: Sequence[float], alpha: float, k: int,
     rejection R holds only truly different pairs, so t(R) >= m0). Adjusted p-values: the running
     maximum of min(1, t(R_i) * p_(i)) along the order, with R_i the pairs before i.
     Returns (reject, adjusted p-values) in the input order.
+
+    Parameters
+    ----------
+    p_values : sequence of float
+        One p-value per pair (same order as `pairs`), each testing "the two policies are equal".
+    alpha : float
+        The family-wise error rate to control.
+    k : int
+        The number of policies (at most ``MAX_SHAFFER_POLICIES``).
+    pairs : sequence of (int, int)
+        Each hypothesis's two policy indices.
+
+    Returns
+    -------
+    reject : ndarray of bool
+        Per pair: declared different at family-wise level `alpha`.
+    adjusted : ndarray of float64
+        Shaffer-adjusted p-values (reject where adjusted <= alpha).
+
+    Raises
+    ------
+    ValueError
+        ``k > MAX_SHAFFER_POLICIES`` (from :func:`shaffer_bound`).
     """
     p = np.asarray(p_values, dtype=float)
     m = len(p)
@@ -626,7 +858,40 @@ def simulate_family(p: Sequence[float], n_max: int, alpha: float = 0.05, correct
                     seed: int = 0, chunk: int = 5000) -> FamilySimulation:
     """Seeded simulation of whole sessions: k = len(p) policies, independent Bernoulli(p_i)
     outcomes per bundle, every pair's Lai test under ``correction`` (the same ladder and decision
-    rule as :func:`run_family`). Sessions are drawn in chunks from one numpy Generator(seed)."""
+    rule as :func:`run_family`). Sessions are drawn in chunks from one numpy Generator(seed).
+
+    Parameters
+    ----------
+    p : sequence of float
+        The true success probability of each policy (equal entries make true-null pairs).
+    n_max : int
+        Bundles per session (each bundle: one rollout of every policy).
+    alpha : float, default 0.05
+        The family-wise level of the procedure.
+    correction : {"bonferroni", "holm", "shaffer"}, default "holm"
+        The multiplicity correction of the sequential family.
+    mode : {"strict", "per-direction"}, default "strict"
+        Whether the level bounds both directions together or each direction.
+    null : {"independent", "discordant"}, default "independent"
+        The null the boundaries are calibrated under.
+    n_sessions : int, default 10000
+        The number of simulated sessions.
+    seed : int, default 0
+        Seed of the numpy Generator; the same arguments give the same draw.
+    chunk : int, default 5000
+        Sessions drawn per call of the Generator (bounds memory).
+
+    Returns
+    -------
+    FamilySimulation
+        The decision time and side of every pair in every session, with the seed; its methods
+        estimate FWER, power and bundles used with standard errors.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 2 policies, or the ladder cannot be built (see :func:`ladder`).
+    """
     p = tuple(float(x) for x in p)
     k = len(p)
     if k < 2:
