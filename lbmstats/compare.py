@@ -148,6 +148,13 @@ class CompareSettings:
         Wraps the iteration over outer groups (a progress bar); no effect on the results.
     override_session_correction : bool
         Allow a `correction` that contradicts a session export's `session_correction`.
+
+    Raises
+    ------
+    UserError
+        On construction, one line for the first bad value: alpha or level outside (0, 1), an
+        unknown test, correction, metric, mode, null or tc_prior (or a tc_prior value that
+        lbmstats.posteriors refuses), or n_max not a positive integer.
     """
 
     metric: MetricChoice = "auto"
@@ -190,8 +197,22 @@ class CompareSettings:
             raise UserError(f"n_max must be a positive integer, got {self.n_max}")
 
     def stated(self, metrics: Sequence[str]) -> dict[str, Any]:
-        """The settings every output states (JSON keys of docs/json.md, in order); tc_prior only
-        when task completion was compared."""
+        """The settings every output states (JSON keys of docs/json.md, in order).
+
+        tc_prior only when task completion was compared.
+
+        Parameters
+        ----------
+        metrics : sequence of str
+            The metrics that were compared; "task_completion" among them adds ``tc_prior``.
+
+        Returns
+        -------
+        dict
+            ``test``, ``correction``, ``mode``, ``null``, ``interval_level``, ``seed``,
+            ``group_by`` (the default grouping when `by` is None) and, for task completion,
+            ``tc_prior``: the assumptions under which the output's intervals and decisions hold.
+        """
         out: dict[str, Any] = {"test": self.test, "correction": self.correction, "mode": self.mode,
                                "null": self.null, "interval_level": self.level, "seed": self.seed,
                                "group_by": list(self.by) if self.by is not None else list(DEFAULT_GROUP)}
@@ -220,6 +241,18 @@ def compare(df: pd.DataFrame, settings: CompareSettings | None = None, **kwargs:
         One GroupResult per (metric, group); `compare_settings` is the CompareSettings it ran with
         (correction and grouping resolved, progress dropped), `settings` the stated settings of the
         JSON interface.
+
+    Raises
+    ------
+    UserError
+        Bad settings (see CompareSettings), an unknown correction, a table that breaks the schema
+        (RolloutTableError, from validate_rollouts), task completion asked for but absent or
+        missing on an ok row, a session export with several `session_correction` or (per group)
+        `session_n_max` values, a `correction` that contradicts the session's without
+        `override_session_correction`, a Lai pair with more pairs than `n_max`, or a task whose
+        task-completion support cannot be built.
+    TypeError
+        A keyword in `kwargs` that is not a CompareSettings field.
     """
     if settings is None:
         settings = CompareSettings(**kwargs)
