@@ -79,6 +79,28 @@ def read_rollouts(path: str | os.PathLike[str], group_by: Sequence[str] | None =
 
     Raises RolloutTableError (one line naming file, row and column) on any schema violation.
     The returned frame has every schema column that applies, defaults filled in.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A Parquet file (.parquet, .pq), a folder whose ``*.parquet`` parts (searched recursively)
+        are concatenated, a .csv file, or a JSON Lines file (.jsonl, .ndjson, .json).
+    group_by : sequence of str or None, default None
+        The outer grouping columns of the analysis (default domain, condition); they must exist,
+        and (group, policy, task, trial) must be unique among ok rows, so that pairing is
+        unambiguous.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The validated, normalised table (as :func:`validate_rollouts`); for CSV input, error
+        messages also give the file line.
+
+    Raises
+    ------
+    RolloutTableError
+        The path does not exist, a folder has no parts, the file type is unknown, the file cannot
+        be parsed, or the table breaks the schema (see :func:`validate_rollouts`).
     """
     p = Path(path)
     source = str(path)
@@ -119,6 +141,41 @@ def validate_rollouts(df: pd.DataFrame, source: str = "<table>", group_by: Seque
 
     group_by: the outer grouping columns of the analysis (default domain, condition); a duplicate
     (group, policy, task, trial) among ok rows is an error, since it would make pairing ambiguous.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The table to check; not modified.
+    source : str, default "<table>"
+        Name of the table in error messages.
+    group_by : sequence of str or None, default None
+        The outer grouping columns (see above).
+    line_offset : int or None, default None
+        When given, error messages also name the file line, ``row + line_offset`` (1 for a CSV
+        header line).
+
+    Returns
+    -------
+    pandas.DataFrame
+        A copy with column names as strings, typed columns (string, bool, int64, float), defaults
+        filled in (condition "nominal", domain "sim", status "ok"), ``trial`` numbered by order of
+        appearance within (domain, condition, policy, task) when the column is absent (then
+        ``attrs["trial_inferred"]`` is true), a fresh index, and ``attrs["lbmstats_validated"]``
+        set to the grouping columns.
+
+    Raises
+    ------
+    RolloutTableError
+        The first violation, with its row and column: a missing required or grouping column, no
+        rows, a missing or ill-typed value, an unknown status, an out-of-range integer or number,
+        task_completion outside [0, 1] or inconsistent with n_milestones or milestones, a
+        duplicate rollout among ok rows, or two task_version values in one (group, task).
+
+    Warns
+    -----
+    RolloutTableWarning
+        Ok rows whose success contradicts task completion (success with task_completion < 1, or
+        failure with task_completion = 1); not an error.
     """
     return _validate(df, source, group_by, line_offset, copy=True)
 
@@ -201,14 +258,48 @@ def _validate(df: pd.DataFrame, source: str, group_by: Sequence[str] | None,
 
 
 def write_rollouts(df: pd.DataFrame, path: str | os.PathLike[str], group_by: Sequence[str] | None = None) -> Path:
-    """Validate `df` and write it as Parquet atomically (a crash never leaves a half-written file)."""
+    """Validate `df` and write it as Parquet atomically (a crash never leaves a half-written file).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The rollout table to write.
+    path : str or os.PathLike
+        The Parquet file to create or replace.
+    group_by : sequence of str or None, default None
+        The grouping columns the validation checks (see :func:`validate_rollouts`).
+
+    Returns
+    -------
+    pathlib.Path
+        The file that was written (a symlink's target when `path` is a symlink).
+
+    Raises
+    ------
+    RolloutTableError
+        `df` breaks the schema (nothing is written).
+    OutputError
+        `path` cannot be written; the old file is kept.
+    """
     df = validate_rollouts(df, source=str(path), group_by=group_by)
     table = to_arrow(df)
     return atomic_write(path, lambda f: pq.write_table(table, f))
 
 
 def to_arrow(df: pd.DataFrame) -> pa.Table:
-    """Arrow table with the schema's types for known columns (others inferred)."""
+    """Arrow table with the schema's types for known columns (others inferred).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        A table, normally validated (values must convert to the schema's types).
+
+    Returns
+    -------
+    pyarrow.Table
+        The same columns in the same order, schema columns with their Arrow type (nullable unless
+        required), without the pandas index.
+    """
     fields = []
     for name in df.columns:
         col = BY_NAME.get(name)
@@ -220,7 +311,18 @@ def to_arrow(df: pd.DataFrame) -> pa.Table:
 
 
 def arrow_schema(extra: Iterable[pa.Field[pa.DataType]] = ()) -> pa.Schema:
-    """The Arrow schema of all known columns."""
+    """The Arrow schema of all known columns.
+
+    Parameters
+    ----------
+    extra : iterable of pyarrow.Field, default ()
+        Further fields appended after the known columns.
+
+    Returns
+    -------
+    pyarrow.Schema
+        Every column of ``COLUMNS`` in order (required ones not nullable), then `extra`.
+    """
     return pa.schema([pa.field(c.name, c.type, nullable=not c.required) for c in COLUMNS] + list(extra))
 
 
