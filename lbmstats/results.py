@@ -122,6 +122,23 @@ class GroupResult:
         return self.group.get("task") == AGGREGATE_TASK
 
     def policy(self, name: str) -> PolicySummary:
+        """The summary of one policy of the group.
+
+        Parameters
+        ----------
+        name : str
+            The policy label, as in the table's ``policy`` column.
+
+        Returns
+        -------
+        PolicySummary
+            Its estimate, credible interval and letters within this group.
+
+        Raises
+        ------
+        KeyError
+            No policy of the group has that name.
+        """
         for p in self.policies:
             if p.policy == name:
                 return p
@@ -157,7 +174,21 @@ class Comparison:
     compare_settings: Any = field(default=None, repr=False, compare=False)
 
     def select(self, metric: str | None = None, **group: Any) -> list[GroupResult]:
-        """The results of one metric whose group matches all given key=value pairs."""
+        """The results of one metric whose group matches all given key=value pairs.
+
+        Parameters
+        ----------
+        metric : str or None, default None
+            "success" or "task_completion"; None keeps every metric.
+        **group
+            Grouping columns and values to match (e.g. ``task="*"`` for the aggregates); a key the
+            group lacks matches only the value None.
+
+        Returns
+        -------
+        list of GroupResult
+            The matching results in the comparison's order (possibly empty).
+        """
         out = []
         for r in self.results:
             if metric is not None and r.metric != metric:
@@ -234,6 +265,21 @@ def assumptions(comparison: Comparison) -> dict[str, Any]:
     Read from ``comparison.settings`` (test, null, mode, correction, interval_level, tc_prior), so
     that it always describes what was run. The exact achieved error of each pair is in the pairs
     (``worst_case_error``); here is its largest value per test.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result whose assumptions are stated; missing settings read as the defaults (test
+        "lai", correction "bonferroni", null "independent", mode "strict", level 0.95).
+
+    Returns
+    -------
+    dict
+        The ``assumptions`` object of docs/json.md: the family and its alpha, the correction and
+        its meaning; per metric the test and the null it tests (for Lai also the mode, the largest
+        exact worst-case error over the pairs, and the dependence check's level and counts); the
+        interval kind (equal-tailed posterior credible interval), level and prior; the meaning of
+        the letters.
     """
     s = comparison.settings
     metrics = sorted({r.metric for r in comparison.results})
@@ -278,7 +324,23 @@ def assumptions(comparison: Comparison) -> dict[str, Any]:
 
 
 def assumption_lines(comparison: Comparison, short: bool = False) -> list[str]:
-    """The statement as text lines (terminal header; `short` for plot subtitles)."""
+    """The statement as text lines (terminal header; `short` for plot subtitles).
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result whose assumptions (:func:`assumptions`) are written out.
+    short : bool, default False
+        Leave out the largest worst-case error and the dependence-check line, and state the family
+        briefly (for plot subtitles).
+
+    Returns
+    -------
+    list of str
+        One line each: the success test and its null (and Lai's mode), the task-completion null,
+        the family-wise alpha and correction, the intervals, the letters and (unless `short`, Lai
+        only) the dependence check's result.
+    """
     a = assumptions(comparison)
     lines = []
     fam = f"family-wise alpha {a['family_alpha']:g} per family = {a['family']}"
