@@ -31,7 +31,27 @@ __all__ = ["Check", "against_text", "check", "read_letters", "summary_text"]
 
 
 def read_letters(path: str | os.PathLike[str]) -> pd.DataFrame:
-    """A reference letters table, normalised to columns policy, letters, task and group columns."""
+    """A reference letters table, normalised to columns policy, letters, task and group columns.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A CSV file with columns ``task``, ``policy`` (or ``method``) and ``letters``, optionally
+        group columns, ``metric``, ``is_aggregate`` and ``pooled_only``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The table with ``method`` renamed to ``policy`` (when there is no ``policy`` column),
+        letters stripped, task set to ``*`` on rows flagged ``is_aggregate`` and not
+        ``pooled_only``, and ``attrs["source"]`` set to `path`.
+
+    Raises
+    ------
+    RolloutTableError
+        The file does not exist or cannot be parsed, a required column is missing, it has no rows,
+        a required value is empty, or a letters value is not a string of a-z (row and line named).
+    """
     source = str(path)
     p = Path(path)
     if not p.is_file():
@@ -70,7 +90,27 @@ def read_letters(path: str | os.PathLike[str]) -> pd.DataFrame:
 
 
 class Check:
-    """The comparison of one group: ours vs published letters, and why they differ."""
+    """The comparison of one group: ours vs published letters, and why they differ.
+
+    Parameters
+    ----------
+    result : GroupResult
+        Our result for the group.
+    published : dict of str to str
+        The reference letters per policy.
+
+    Attributes
+    ----------
+    exact : bool
+        Every policy has the same letters.
+    same_grouping : bool
+        The same policies, and every pair shares a letter in ours iff it does in the reference
+        (the letters may be named differently).
+    disputed : list of (str, str)
+        Pairs separated (no shared letter) by one side only.
+    policies_differ : bool
+        The two sides name different sets of policies.
+    """
 
     def __init__(self, result: GroupResult, published: dict[str, str]):
         self.result, self.published = result, published
@@ -102,7 +142,32 @@ def _matches(col: pd.Series, value: object) -> npt.NDArray[np.bool_]:
 
 
 def check(comparison: Comparison, ref: pd.DataFrame) -> tuple[list[Check], list[GroupResult]]:
-    """Pair every result group with its published letters: (checks, groups without a reference)."""
+    """Pair every result group with its published letters: (checks, groups without a reference).
+
+    A reference row belongs to a result when its ``metric`` (if the column exists) and every group
+    column the reference has equal the result's (numbers compared to within 1e-9).
+
+    Parameters
+    ----------
+    comparison : Comparison
+        Our results.
+    ref : pandas.DataFrame
+        A letters table from :func:`read_letters`.
+
+    Returns
+    -------
+    checks : list of Check
+        One per result group that has reference rows.
+    missing : list of GroupResult
+        The result groups without any reference row.
+
+    Raises
+    ------
+    UserError
+        The reference has no ``metric`` column while the comparison has several metrics, or a
+        group has several reference rows for one policy (the reference has group columns the
+        comparison does not use).
+    """
     source = ref.attrs.get("source", "<letters>")
     metrics = {r.metric for r in comparison.results}
     if "metric" not in ref.columns and len(metrics) > 1:
@@ -165,7 +230,29 @@ def _letters(letters: dict[str, str], order: list[str]) -> str:
 
 
 def against_text(comparison: Comparison, ref: pd.DataFrame, summary: bool = False) -> str:
-    """Per group: verdict, both letter sets and the deciding counts; then the total."""
+    """Per group: verdict, both letter sets and the deciding counts; then the total.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        Our results.
+    ref : pandas.DataFrame
+        A letters table from :func:`read_letters`.
+    summary : bool, default False
+        One line per group (verdict and both letter sets) instead of the detailed block with the
+        counts and, for each disputed pair, our test's verdict at its per-pair level.
+
+    Returns
+    -------
+    str
+        The report, newline-terminated; its last line counts the groups that match, separate the
+        same pairs under other letter names, mismatch, or have no published letters.
+
+    Raises
+    ------
+    UserError
+        As :func:`check`.
+    """
     checks, missing = check(comparison, ref)
     multi = len({r.metric for r in comparison.results}) > 1
     lines = []
@@ -201,7 +288,19 @@ def against_text(comparison: Comparison, ref: pd.DataFrame, summary: bool = Fals
 
 
 def summary_text(comparison: Comparison) -> str:
-    """One line per group: ``group / task: A=a B=ab C=b``."""
+    """One line per group: ``group / task: A=a B=ab C=b``.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The results whose letters are listed (prefixed by ``[metric]`` when there are several
+        metrics).
+
+    Returns
+    -------
+    str
+        The lines, newline-terminated.
+    """
     multi = len({r.metric for r in comparison.results}) > 1
     lines = []
     for r in comparison.results:
