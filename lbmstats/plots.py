@@ -69,6 +69,29 @@ def reflected_kde(values: Any, grid: Any, bandwidth: float | None = None,
     defaults to Scott's rule, sd * n^(-1/5), floored at `min_bandwidth` so that constant or
     nearly constant data (common for task completion) still gives a finite, visible bump.
     Evaluated by `lbmstats.posteriors.reflected_gaussian_kde`.
+
+    Parameters
+    ----------
+    values : array_like of float
+        The observations (flattened), each in [0, 1].
+    grid : array_like of float
+        Where the density is evaluated.
+    bandwidth : float or None, default None
+        The kernel's standard deviation h; None: Scott's rule floored at `min_bandwidth`.
+    min_bandwidth : float, default 0.02
+        The floor of the default bandwidth (ignored when `bandwidth` is given).
+
+    Returns
+    -------
+    numpy.ndarray
+        The density at each grid point (0 outside [0, 1]); a deterministic function of the data,
+        no sampling.
+
+    Raises
+    ------
+    ValueError
+        No values, a value outside [0, 1] or not finite, or a bandwidth that is not a positive
+        finite number.
     """
     v = np.asarray(values, dtype=float).ravel()
     if v.size == 0:
@@ -119,6 +142,31 @@ def violin_profile(summary: PolicySummary, metric: str, view: str,
     `_posterior_range`).  The density is unnormalised for drawing (the chart scales each violin
     to the same maximal width).  A point mass (constant raw values, degenerate posterior) is
     drawn as a narrow triangle of half-height SPIKE around the point.
+
+    Parameters
+    ----------
+    summary : PolicySummary
+        The policy in one group; its ``posterior`` (or, for success, its ``values``) is drawn.
+    metric : str
+        "success" or "task_completion"; for success without a stored posterior the Beta posterior
+        (uniform prior) is rebuilt from the outcomes.
+    view : str
+        "raw" for the per-rollout values (:func:`reflected_kde`); any other value draws the
+        posterior.
+    points : int, default GRID_POINTS
+        Grid points of the curve.
+
+    Returns
+    -------
+    grid : numpy.ndarray
+        The y values (outcome scale, within [0, 1]).
+    density : numpy.ndarray
+        The unnormalised density at each grid point.
+
+    Raises
+    ------
+    ValueError
+        A task-completion summary without a posterior, for the posterior view.
     """
     if view == "raw":
         vals = np.asarray(summary.values, dtype=float)
@@ -148,7 +196,18 @@ def _spike(centre: float, points: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def policy_order(comparison: Comparison) -> list[str]:
-    """All policies of a comparison in order of first appearance (defines positions and colours)."""
+    """All policies of a comparison in order of first appearance (defines positions and colours).
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The results whose policies are listed (every metric and group).
+
+    Returns
+    -------
+    list of str
+        Each policy once, in order of first appearance over the results.
+    """
     seen: dict[str, None] = {}
     for r in comparison.results:
         for p in r.policies:
@@ -157,7 +216,18 @@ def policy_order(comparison: Comparison) -> list[str]:
 
 
 def policy_colors(policies: Sequence[str]) -> dict[str, str]:
-    """The fixed policy -> colour mapping used by every chart (palette cycles past 17 policies)."""
+    """The fixed policy -> colour mapping used by every chart (palette cycles past 17 policies).
+
+    Parameters
+    ----------
+    policies : sequence of str
+        The policies in their fixed order (:func:`policy_order`).
+
+    Returns
+    -------
+    dict of str to str
+        Policy -> hex colour of ``PALETTE``, by position in `policies`.
+    """
     return {p: PALETTE[i % len(PALETTE)] for i, p in enumerate(policies)}
 
 
@@ -175,8 +245,24 @@ def _split_words(name: str) -> list[str]:
 
 
 def wrap_label(name: str, width: int = 20) -> str:
-    """Break a task name at word boundaries into the fewest lines of about `width` characters,
-    balanced in length ("PutKiwiIn / CenterOfTable" rather than "PutKiwiInCenterOf / Table")."""
+    """Break a task name at word boundaries into the fewest lines of about `width` characters.
+
+    Lines are balanced in length ("PutKiwiIn / CenterOfTable" rather than
+    "PutKiwiInCenterOf / Table"). Words are CamelCase words or text up to a space, underscore or
+    hyphen; a single word longer than `width` is not split.
+
+    Parameters
+    ----------
+    name : str
+        The task name (converted with ``str``).
+    width : int, default 20
+        The target line length in characters.
+
+    Returns
+    -------
+    str
+        The name with newlines inserted (trailing spaces of each line removed).
+    """
     name = str(name)
     words = _split_words(name)
     if not words:
@@ -225,6 +311,32 @@ def chart_data(results: list[GroupResult], metric: str, view: str,
     which the chart flattens (Vega-Lite `flatten` transform): ~100 small records instead of
     thousands of points keeps the spec compact and quick to validate.  One 'summary' record per
     violin holds the mean tick, the letters and the tooltip fields.
+
+    Parameters
+    ----------
+    results : list of GroupResult
+        The groups of one figure (one metric, one outer group); each becomes a panel.
+    metric : str
+        "success" or "task_completion".
+    view : str
+        "posterior" or "raw" (see :func:`violin_profile`).
+    order : sequence of str
+        The fixed policy order; a policy's x position is its index here.
+
+    Returns
+    -------
+    records : list of dict
+        The 'violin' and 'summary' records (policies without ok rollouts are left out). A summary
+        record's ``y`` is the empirical mean, ``ci_lo``/``ci_hi`` the policy's credible interval.
+    panels : list of str
+        The panel labels, aggregate first (wrapped task names, kept distinct).
+
+    Raises
+    ------
+    KeyError
+        A policy of `results` is not in `order`.
+    ValueError
+        As :func:`violin_profile`.
     """
     results = sorted(results, key=lambda r: not r.is_aggregate)  # stable: aggregate first
     labels = _panel_labels(results)
@@ -391,18 +503,45 @@ def violin_chart(comparison: Comparison, metric: str = "success", view: str = "p
                  y_range: str = "full") -> alt.FacetChart | alt.VConcatChart:
     """Violin figure(s) of one metric of a comparison.
 
-    group: the outer group to draw (e.g. {"domain": "real", "condition": "nominal"}); keys are
+    Outer groups come in a natural order: the nominal condition first, then the rest as the
+    comparison has them.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The results to draw; the subtitle states its assumptions (test, null, mode, family-wise
+        alpha and correction, interval kind, the meaning of the letters).
+    metric : str, default "success"
+        "success" or "task_completion"; must be in the comparison.
+    view : str, default "posterior"
+        "posterior" (Beta posterior of the success rate, Dirichlet posterior of the mean task
+        completion) or "raw" (task completion only: the distribution of per-rollout values).
+    group : dict or None, default None
+        The outer group to draw (e.g. {"domain": "real", "condition": "nominal"}); keys are
         the comparison's grouping columns other than "task" and all must match.  None draws every
         outer group: one figure if there is one, else a vertical stack of one figure per outer
         group (each with its own tasks; row facets would force the same tasks on every row).
-    view: "posterior" (Beta posterior of the success rate, Dirichlet posterior of the mean task
-        completion) or "raw" (task completion only: the distribution of per-rollout values).
-    columns: facet cells per row; policies: the fixed order (and colours) of the policies,
-        default their order of first appearance in the comparison.
-    y_range: "full" (0 to 1, the default) or "auto" (each figure zoomed to its violins, so
+    columns : int, default 4
+        Facet cells per row, at least 1.
+    policies : sequence of str or None, default None
+        The fixed order (and colours) of the policies, default their order of first appearance
+        in the comparison; must list every policy of the metric's results, each once.
+    y_range : str, default "full"
+        "full" (0 to 1, the default) or "auto" (each figure zoomed to its violins, so
         slivers near 0 or 1 can be read; the axis title says "zoomed").
-    Outer groups come in a natural order: the nominal condition first, then the rest as the
-    comparison has them.
+
+    Returns
+    -------
+    altair.FacetChart or altair.VConcatChart
+        One faceted figure, or a vertical stack of them (one per outer group, colours shared).
+
+    Raises
+    ------
+    ValueError
+        The metric is not in the comparison, an unknown view or y_range, view "raw" for success,
+        `columns` not a positive integer, duplicate or missing names in `policies`, a `group`
+        with a "task" key or that matches no results, or (from :func:`violin_profile`) a
+        task-completion summary without a posterior.
     """
     metrics = sorted({r.metric for r in comparison.results})
     if metric not in metrics:
@@ -478,7 +617,26 @@ _SPEC_LINE = "\n    const spec = "
 
 
 def script_safe_json(obj: Any) -> str:
-    """JSON text of `obj` that is safe inside an HTML <script> element (see _SCRIPT_UNSAFE)."""
+    """JSON text of `obj` that is safe inside an HTML <script> element (see _SCRIPT_UNSAFE).
+
+    Parameters
+    ----------
+    obj : object
+        Anything ``json.dumps`` accepts, without NaN or infinities.
+
+    Returns
+    -------
+    str
+        Compact JSON with ``<``, ``>``, ``&``, U+2028 and U+2029 written as ``\\u`` escapes; it
+        decodes to the same value.
+
+    Raises
+    ------
+    ValueError
+        `obj` holds NaN or an infinity (``allow_nan=False``).
+    TypeError
+        `obj` holds a value JSON cannot encode.
+    """
     import json
 
     text = json.dumps(obj, ensure_ascii=False, allow_nan=False, separators=(",", ":"))
@@ -523,7 +681,25 @@ def mimebundle(chart: Any, png_scale: float = 1.5) -> dict[str, Any]:
     GitHub).  Show it with `IPython.display.display(mimebundle(chart), raw=True)`.
 
     The spec goes under the standard `application/vnd.vegalite.vN+json` type (altair's own
-    renderer uses a `.json` suffix that nbformat rejects when a notebook is saved)."""
+    renderer uses a `.json` suffix that nbformat rejects when a notebook is saved).
+
+    Parameters
+    ----------
+    chart : altair chart or dict
+        The chart, or its Vega-Lite spec.
+    png_scale : float, default 1.5
+        Scale factor of the PNG fallback.
+
+    Returns
+    -------
+    dict
+        MIME type -> content: the Vega-Lite spec, the base64 PNG and a text/plain line.
+
+    Raises
+    ------
+    TypeError
+        `chart` is neither an Altair chart nor a dict.
+    """
     import vl_convert as vlc
 
     spec = _spec(chart)
@@ -539,6 +715,27 @@ def save_chart(chart: Any, path: str | Path) -> Path:
     inlined, so it renders offline), .svg or .png (2x scale), atomically (temp file + os.replace).
 
     Returns the path written.  An unknown suffix raises ValueError naming the supported ones.
+
+    Parameters
+    ----------
+    chart : altair chart or dict
+        The chart, or its Vega-Lite spec.
+    path : str or pathlib.Path
+        The output file; its suffix (case-insensitive) picks the format.
+
+    Returns
+    -------
+    pathlib.Path
+        `path` as given.
+
+    Raises
+    ------
+    ValueError
+        The suffix is not .html, .svg or .png (nothing is written).
+    TypeError
+        `chart` is neither an Altair chart nor a dict.
+    OutputError
+        `path` cannot be written; the old file is kept.
     """
     p = Path(path)
     if p.suffix.lower() not in SAVE_SUFFIXES:
@@ -552,7 +749,29 @@ def chart_bytes(chart: Any, suffix: str) -> bytes:
     """The file content `save_chart` writes for `suffix` (.html, .svg or .png).
 
     HTML embeds the spec with `script_safe_json`, so names in the data (policies, tasks,
-    conditions) are data to the page, never markup or script; SVG text is escaped by Vega."""
+    conditions) are data to the page, never markup or script; SVG text is escaped by Vega.
+
+    Parameters
+    ----------
+    chart : altair chart or dict
+        The chart, or its Vega-Lite spec.
+    suffix : str
+        ".html", ".svg" or ".png" (case-insensitive).
+
+    Returns
+    -------
+    bytes
+        The file content: self-contained HTML, SVG text (both UTF-8) or PNG at 2x scale.
+
+    Raises
+    ------
+    ValueError
+        An unsupported suffix.
+    TypeError
+        `chart` is neither an Altair chart nor a dict.
+    RuntimeError
+        vl-convert's HTML template changed so that the spec cannot be embedded safely.
+    """
     suffix = suffix.lower()
     if suffix not in SAVE_SUFFIXES:
         raise ValueError(f"cannot save a chart as {suffix!r}: supported suffixes are "
