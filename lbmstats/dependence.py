@@ -76,6 +76,7 @@ class PairDependence:
         return self.discordant / self.n if self.n else float("nan")
 
     def to_dict(self) -> dict[str, Any]:
+        """The pair's JSON ``dependence`` object: n, 2x2 table, discordant counts, both p-values."""
         return {"n": self.n, "table": [[self.n11, self.n10], [self.n01, self.n00]],
                 "discordant": self.discordant, "expected_discordant": _f(self.expected_discordant),
                 "p_negative_dependence": _f(self.p_negative), "p_discordance_above_half": _f(self.p_above_half)}
@@ -100,6 +101,7 @@ class GroupDependence:
         return bool(self.flags)
 
     def to_dict(self) -> dict[str, Any]:
+        """The group's JSON ``dependence`` object: level, method, verdict on the null, flags."""
         return {"level": self.level, "method": "holm over the group's 2m exact tests",
                 "contradicts_independent_null": self.contradicts_null,
                 "flags": [{"a": a, "b": b, "reason": why} for a, b, why in self.flags]}

@@ -39,6 +39,10 @@ class PolicySummary:
     excluded: int = 0  # rows with status other than ok, counted and reported
 
     def to_dict(self) -> dict[str, Any]:
+        """The policy's JSON object (docs/json.md): n, successes, mean, interval, letters, excluded.
+
+        ``successes`` only for success, ``excluded`` only when non-zero; NaN becomes None.
+        """
         d: dict[str, Any] = {"policy": self.policy, "n": self.n}
         if self.successes is not None:
             d["successes"] = self.successes
@@ -84,6 +88,7 @@ class PairResult:
         return self.decision != UNDECIDED
 
     def to_dict(self) -> dict[str, Any]:
+        """The pair's JSON object (docs/json.md); optional fields only when set, NaN as None."""
         d: dict[str, Any] = {"a": self.a, "b": self.b, "test": self.test,
                              "alpha": _clean(self.alpha), "decision": self.decision}
         if self.stopped_at is not None:
@@ -149,6 +154,7 @@ class GroupResult:
         return {p.policy: p.letters for p in self.policies}
 
     def to_dict(self) -> dict[str, Any]:
+        """The group's JSON object (docs/json.md): metric, group, policies, pairs, dependence."""
         d = {"metric": self.metric, "group": {k: _clean(v) for k, v in self.group.items()},
              "policies": [p.to_dict() for p in self.policies],
              "pairs": [p.to_dict() for p in self.pairs]}
@@ -198,6 +204,7 @@ class Comparison:
         return out
 
     def to_dict(self) -> dict[str, Any]:
+        """The whole JSON interface (docs/json.md): version, alpha, settings, assumptions, results."""
         from lbmstats import __version__
 
         d: dict[str, Any] = {"lbmstats_version": __version__, "alpha": self.alpha}

@@ -828,6 +828,7 @@ class FamilySimulation:
         return self._mean_se(last)
 
     def p_all_decided(self) -> tuple[float, float]:
+        """(P(every pair decided within n_max bundles, in either direction), SE)."""
         return self._mean_se((self.side != 0).all(axis=1))
 
     def p_full_ranking(self) -> tuple[float, float]:
