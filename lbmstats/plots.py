@@ -166,7 +166,8 @@ def violin_profile(summary: PolicySummary, metric: str, view: str,
     Raises
     ------
     ValueError
-        A task-completion summary without a posterior, for the posterior view.
+        A task-completion summary without a posterior, for the posterior view; or, for the raw
+        view, values outside [0, 1] (from :func:`reflected_kde`).
     """
     if view == "raw":
         vals = np.asarray(summary.values, dtype=float)

@@ -753,7 +753,7 @@ def shaffer_adjust(p_values: Sequence[float], alpha: float, k: int,
     reject : ndarray of bool
         Per pair: declared different at family-wise level `alpha`.
     adjusted : ndarray of float64
-        Shaffer-adjusted p-values (reject where adjusted <= alpha).
+        Shaffer-adjusted p-values: the running maximum of min(1, t(R_i) * p_(i)) described above.
 
     Raises
     ------
