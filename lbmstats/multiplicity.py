@@ -14,7 +14,18 @@ __all__ = ["bonferroni_level", "bonferroni_pair_level", "n_pairs"]
 
 
 def n_pairs(k: int) -> int:
-    """The number of unordered pairs of k policies, m = k(k-1)/2."""
+    """The number of unordered pairs of k policies, m = k(k-1)/2.
+
+    Parameters
+    ----------
+    k : int
+        Number of policies in the group.
+
+    Returns
+    -------
+    int
+        m = k(k-1)/2, the size of the all-pairs family of hypotheses (0 for k < 2 when k >= 0).
+    """
     return k * (k - 1) // 2
 
 

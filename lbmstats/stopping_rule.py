@@ -20,13 +20,29 @@ def first_crossing(a: npt.NDArray[np.bool_], b: npt.NDArray[np.bool_],
 
     Pair i is discordant when a[i] != b[i]; after the n-th discordant pair, with w wins for one
     side, the test stops for that side when boundary[n-1] > 0 and w >= boundary[n-1]. Concordant
-    pairs use budget but cannot stop the test. `a`, `b`: bool arrays of equal length >= 1;
-    `boundary` covers at least the path's discordant pairs.
+    pairs use budget but cannot stop the test. Vectorised: cumulative sums against the boundary,
+    O(len) numpy work.
 
-    Returns ``(i, decision, n_discordant, wins_a)``: the 0-based index of the stopping pair (None
-    when the path never crosses) with the decision there (A_BETTER, B_BETTER or UNDECIDED), and the
-    discordant count and a's discordant wins at that pair (at the last pair when undecided).
-    Vectorised: cumulative sums against the boundary, O(len) numpy work.
+    Parameters
+    ----------
+    a, b : numpy.ndarray of bool
+        Paired outcomes (success = True) of policies A and B, of equal length >= 1; pair i is
+        the i-th rollout of each.
+    boundary : array_like of int
+        boundary[n-1] is the number of discordant wins one side needs after n discordant pairs
+        to stop the test in its favour (0: the test cannot stop there). It must cover at least
+        the path's discordant pairs.
+
+    Returns
+    -------
+    i : int or None
+        The 0-based index of the stopping pair; None when the path never crosses.
+    decision : Decision
+        A_BETTER or B_BETTER at the stopping pair, UNDECIDED when the path never crosses.
+    n_discordant : int
+        The number of discordant pairs up to the stopping pair (the last pair when undecided).
+    wins_a : int
+        A's discordant wins (a True, b False) up to that same pair.
     """
     disc = a != b
     n_d = np.cumsum(disc)
