@@ -27,6 +27,19 @@ def welch_p(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
 
     Degenerate samples (fewer than 2 values, or both constant) have no variance estimate: equal
     constants give p = 1, different constants p = 0 (the difference is then certain in the data).
+
+    Parameters
+    ----------
+    a, b : array_like of float
+        The per-rollout task completion of policies A and B (unpaired samples; lengths may
+        differ).
+
+    Returns
+    -------
+    float
+        The probability, under the null of equal means (with unequal variances allowed), of a t
+        statistic at least as extreme as the observed one in either direction (scipy's Welch
+        test). 1.0 when either sample has fewer than 2 values or scipy returns NaN.
     """
     a, b = np.asarray(a, float), np.asarray(b, float)
     if len(a) < 2 or len(b) < 2:
@@ -43,7 +56,22 @@ def welch_p(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
 
 
 def barnard_p(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
-    """Two-sided p-value of Barnard's exact unconditional test of equal success rates (unpaired)."""
+    """Two-sided p-value of Barnard's exact unconditional test of equal success rates (unpaired).
+
+    Parameters
+    ----------
+    a, b : array_like of bool
+        The per-rollout success outcomes of policies A and B (unpaired samples; lengths may
+        differ).
+
+    Returns
+    -------
+    float
+        scipy's two-sided Barnard p-value on the 2x2 table of successes and failures: the
+        probability, maximised over the common success rate under the null of equal rates, of a
+        table at least as extreme as the observed one. 1.0 when either sample is empty or there
+        are no successes or no failures at all.
+    """
     a, b = np.asarray(a, bool), np.asarray(b, bool)
     if len(a) == 0 or len(b) == 0:
         return 1.0
@@ -54,7 +82,22 @@ def barnard_p(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
 
 
 def mcnemar_p(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
-    """Two-sided exact McNemar p-value on paired outcomes (binomial test of the discordant pairs)."""
+    """Two-sided exact McNemar p-value on paired outcomes (binomial test of the discordant pairs).
+
+    Parameters
+    ----------
+    a, b : array_like of bool
+        Paired success outcomes of policies A and B: pair i is the i-th rollout of each (equal
+        lengths).
+
+    Returns
+    -------
+    float
+        statsmodels' exact McNemar p-value: under the null of equal success rates each discordant
+        pair is A's win with probability 1/2, and this is the two-sided binomial probability of a
+        split of the discordant pairs at least as uneven as the observed one. 1.0 when there are
+        no discordant pairs.
+    """
     a, b = np.asarray(a, bool), np.asarray(b, bool)
     n10 = int(np.sum(a & ~b))
     n01 = int(np.sum(~a & b))
@@ -65,7 +108,31 @@ def mcnemar_p(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
 
 
 def adjust(p_values: list[float], alpha: float, method: BatchCorrection = "bonferroni") -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.float64]]:
-    """Family-wise error control over one group's pairs: (reject, adjusted p-values)."""
+    """Family-wise error control over one group's pairs: (reject, adjusted p-values).
+
+    Parameters
+    ----------
+    p_values : list of float
+        One unadjusted p-value per pair of the group (the family of hypotheses).
+    alpha : float
+        The family-wise error rate: the bound on the probability of rejecting any true null
+        among the pairs.
+    method : {"bonferroni", "holm"}
+        The correction, applied by statsmodels' ``multipletests``; one of `CORRECTIONS`.
+
+    Returns
+    -------
+    reject : numpy.ndarray of bool
+        Per pair, whether its null is rejected at family-wise level `alpha`.
+    p_adjusted : numpy.ndarray of float
+        The adjusted p-values (reject where p_adjusted <= alpha). Both arrays are empty for an
+        empty `p_values`.
+
+    Raises
+    ------
+    ValueError
+        If `method` is not one of `CORRECTIONS`.
+    """
     if method not in CORRECTIONS:
         raise ValueError(f"unknown correction '{method}' (use {' or '.join(CORRECTIONS)})")
     if len(p_values) == 0:

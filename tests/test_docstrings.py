@@ -19,6 +19,8 @@ import pytest
 MODULES: tuple[str, ...] = (
     "lbmstats.multiplicity",
     "lbmstats.stopping_rule",
+    "lbmstats.pairtests",
+    "lbmstats.validation",
 )
 
 
