@@ -19,7 +19,23 @@ __all__ = ["compact_letter_groups", "compact_letters", "insert_absorb", "letter_
 
 
 def letter_name(index: int) -> str:
-    """Name of the letter number `index` (0-based): a..z, then aa, ab, ..., az, ba, ..., zz, aaa, ..."""
+    """Name of the letter number `index` (0-based): a..z, then aa, ab, ..., az, ba, ..., zz, aaa, ...
+
+    Parameters
+    ----------
+    index : int
+        The letter's 0-based position in naming order (0 is "a", 26 is "aa").
+
+    Returns
+    -------
+    str
+        The name in bijective base 26.
+
+    Raises
+    ------
+    ValueError
+        If `index` is negative.
+    """
     if index < 0:
         raise ValueError(f"letter index must be >= 0, got {index}")
     chars = []
@@ -37,6 +53,19 @@ def insert_absorb(n: int, separated: Iterable[tuple[int, int]]) -> list[int]:
     holds both is replaced by two copies, one without i and one without j (insert); then columns
     contained in another column are dropped (absorb).  By induction over the pairs the columns
     are the maximal cliques of the graph whose edges are the pairs not (yet) separated.
+
+    Parameters
+    ----------
+    n : int
+        Number of items (policies), numbered 0..n-1.
+    separated : iterable of (int, int)
+        The pairs (i, j) declared significantly different, as item numbers (i != j).
+
+    Returns
+    -------
+    list of int
+        The letter columns: bit k of a column is set when item k carries that letter. Two items
+        share a column iff their pair is not in `separated`. Empty for n = 0.
     """
     columns: list[int] = [(1 << n) - 1] if n > 0 else []
     for i, j in separated:
@@ -96,7 +125,32 @@ def _validate(policies: Sequence[str], means: Sequence[float],
 
 def compact_letter_groups(policies: Sequence[str], means: Sequence[float],
                           separated_pairs: Iterable[tuple[str, str]]) -> dict[str, tuple[str, ...]]:
-    """Like `compact_letters`, but each policy's letters as a tuple of names (unambiguous past "z")."""
+    """Like `compact_letters`, but each policy's letters as a tuple of names (unambiguous past "z").
+
+    Parameters
+    ----------
+    policies : sequence of str
+        The policy names (distinct).
+    means : sequence of float
+        Each policy's mean (same order as `policies`), used only to rank and name the letters:
+        the best mean gets "a"; ties keep the order of `policies`.
+    separated_pairs : iterable of (str, str)
+        Unordered pairs of policy names declared significantly different (any order; repeats
+        are harmless).
+
+    Returns
+    -------
+    dict of str to tuple of str
+        For each policy its letters in naming order; two policies share a letter iff their pair
+        is not in `separated_pairs`. Empty for no policies.
+
+    Raises
+    ------
+    ValueError
+        For a length mismatch, duplicate policy names, a mean that is not a number or is NaN,
+        a pair that is not a pair of names, an unknown policy in a pair, or a policy paired with
+        itself.
+    """
     names, vals, pairs = _validate(policies, means, separated_pairs)
     n = len(names)
     if n == 0:
@@ -127,13 +181,32 @@ def compact_letters(policies: Sequence[str], means: Sequence[float],
                     separated_pairs: Iterable[tuple[str, str]]) -> dict[str, str]:
     """Compact letter display: for each policy a string of letters, e.g. "a", "ab", "b".
 
-    separated_pairs: unordered pairs (a, b) declared significantly different (any order; repeats
-    are harmless).  Two policies share a letter iff their pair is not in `separated_pairs`.  The
-    best mean gets "a"; each policy's letters are listed in naming order (a < b < ... < z < aa).
-    Past 26 letters, names have two characters and the concatenation is ambiguous; use
+    Two policies share a letter iff their pair is not in `separated_pairs`.  The best mean gets
+    "a"; each policy's letters are listed in naming order (a < b < ... < z < aa). Past 26
+    letters, names have two characters and the concatenation is ambiguous; use
     `compact_letter_groups` for the letters as tuples.
 
-    Raises ValueError for a length mismatch, duplicate policy names, a NaN mean, an unknown
-    policy in a pair, or a policy paired with itself.
+    Parameters
+    ----------
+    policies : sequence of str
+        The policy names (distinct).
+    means : sequence of float
+        Each policy's mean (same order as `policies`), used only to rank and name the letters;
+        ties keep the order of `policies`.
+    separated_pairs : iterable of (str, str)
+        Unordered pairs (a, b) of policy names declared significantly different (any order;
+        repeats are harmless).
+
+    Returns
+    -------
+    dict of str to str
+        For each policy the concatenation of its letters.
+
+    Raises
+    ------
+    ValueError
+        For a length mismatch, duplicate policy names, a mean that is not a number or is NaN, a
+        pair that is not a pair of names, an unknown policy in a pair, or a policy paired with
+        itself.
     """
     return {p: "".join(ls) for p, ls in compact_letter_groups(policies, means, separated_pairs).items()}

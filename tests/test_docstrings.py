@@ -21,6 +21,7 @@ MODULES: tuple[str, ...] = (
     "lbmstats.stopping_rule",
     "lbmstats.pairtests",
     "lbmstats.validation",
+    "lbmstats.cld",
 )
 
 
