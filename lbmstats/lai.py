@@ -140,7 +140,23 @@ _HANDOFF_EVENTS: Final = 8
 # Lai's boundary
 # --------------------------------------------------------------------------------------------------
 def lai_h(t: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    """Lai's (1988) piecewise approximation of the Brownian-motion boundary ``h(t)``, t > 0."""
+    """Lai's (1988) piecewise approximation of the Brownian-motion boundary ``h(t)``, t > 0.
+
+    Parameters
+    ----------
+    t : array_like of float
+        The time argument ``t = c * n`` (c: Lai's constant, n: discordant pairs so far), >= 0.
+
+    Returns
+    -------
+    numpy.ndarray of float
+        ``h(t) = sqrt(2 t g(t))``, elementwise (see :func:`lai_g` for the pieces).
+
+    Raises
+    ------
+    ValueError
+        If any t is negative or NaN.
+    """
     ta = np.asarray(t, dtype=float)
     return np.sqrt(2.0 * ta * lai_g(ta))
 
@@ -151,6 +167,22 @@ def lai_g(t: npt.ArrayLike) -> npt.NDArray[np.float64]:
     Pieces of h: t < 0.01: sqrt(t (2 ln(1/t) + ln ln(1/t) - ln 4pi - 3 exp(-0.016/sqrt t)));
     0.01 <= t < 0.1: 0.39 - 0.015/sqrt t;  0.1 <= t < 0.8: exp(-0.69 t - 1);
     t >= 0.8: (1/4) sqrt(2/pi) (t^-1/2 - 5/(48 pi) t^-5/2).  ``g(0) = inf``.
+
+    Parameters
+    ----------
+    t : array_like of float
+        The time argument ``t = c * n`` (c: Lai's constant, n: discordant pairs so far), >= 0.
+
+    Returns
+    -------
+    numpy.ndarray of float
+        ``g(t)``, elementwise: the test declares a side after n discordant pairs once
+        ``n * KL(w/n || 1/2) >= g(c n)`` (KL in nats, w the side's wins, w/n > 1/2).
+
+    Raises
+    ------
+    ValueError
+        If any t is negative or NaN.
     """
     ta = np.asarray(t, dtype=float)
     if np.any(~(ta >= 0)):
@@ -245,6 +277,28 @@ def boundary_for_c(c: float, n_max: int, *, envelope: bool = False) -> np.ndarra
 
     ``envelope=True`` uses the monotone upper envelope of g instead (a subset of the region, used
     only to bound the calibration).  ``c = 0`` never rejects, ``c = inf`` rejects every w > n/2.
+
+    Parameters
+    ----------
+    c : float
+        Lai's constant, >= 0 (``math.inf`` allowed); a larger c lowers the threshold ``g(c n)``
+        and (away from the drop points of g) enlarges the rejection region.
+    n_max : int
+        The budget of pairs: the boundary covers n = 1..n_max discordant pairs.
+    envelope : bool
+        Use the monotone upper envelope ``G(t) = sup_{t' >= t} g(t')`` instead of g.
+
+    Returns
+    -------
+    numpy.ndarray of int
+        ``k*(n)``, n = 1..n_max: the least number of wins w > n/2 with
+        ``n * KL(w/n || 1/2) >= g(c n)`` (``G(c n)`` with `envelope`), or 0 where no w <= n
+        qualifies.
+
+    Raises
+    ------
+    ValueError
+        If c is negative or NaN (from :func:`lai_g`).
     """
     return _boundary_from_threshold(_threshold(c, n_max, envelope))
 
@@ -295,6 +349,21 @@ def absorption_probabilities(boundary: np.ndarray, q: float) -> tuple[np.ndarray
     is the probability that the test declares "a>b" exactly at the d-th discordant pair (having not
     stopped before), for d = 1..len(boundary); likewise ``f_b``.  Cost O(len(boundary)^1.5) for
     Lai's boundaries (the live support has width O(sqrt(d))), O(len(boundary)^2) at worst.
+
+    Parameters
+    ----------
+    boundary : numpy.ndarray of int
+        The rejection region: ``boundary[n-1] = k*(n)``, the discordant wins one side needs after
+        n discordant pairs to be declared better (0 = no rejection at n); its length is n_max.
+    q : float
+        The probability that a discordant pair favours A (1/2 under either null).
+
+    Returns
+    -------
+    f_a, f_b : numpy.ndarray of float
+        ``f_a[d-1]`` = P(declare "a>b" exactly at the d-th discordant pair), d = 1..len(boundary);
+        likewise ``f_b`` for "b>a". Their sums are the probabilities of each decision within
+        len(boundary) discordant pairs.
     """
     boundary = np.ascontiguousarray(boundary, dtype=np.int64)
     f_a, f_b, _, _ = _absorb(boundary, float(q), len(boundary), 0.0)
@@ -468,6 +537,25 @@ def null_errors_for_boundary(boundary: np.ndarray, r: float = 0.5) -> tuple[floa
     ``r = 1`` is the all-discordant null.  Equals
     ``operating_characteristics_for_boundary(boundary, p, p)`` with 2p(1-p) = r.  For r = 1/2 and
     r = 1 the values are those the calibration uses (terms below 1e-40 left out).
+
+    Parameters
+    ----------
+    boundary : numpy.ndarray of int
+        The rejection region: ``boundary[n-1] = k*(n)``, the discordant wins one side needs after
+        n discordant pairs to be declared better (0 = no rejection at n); its length is n_max.
+    r : float
+        The probability that a pair is discordant, in [0, 1].
+
+    Returns
+    -------
+    p_a, p_b : float
+        P(declare "a>b") and P(declare "b>a") within n_max = len(boundary) pairs: the test's
+        type-I error on each side under this null.
+
+    Raises
+    ------
+    ValueError
+        If r is not a probability in [0, 1].
     """
     r = _check_prob(r, "r")
     if r in (0.5, 1.0):
@@ -487,6 +575,28 @@ def type_one_error_for_boundary(boundary: np.ndarray,
     ``null="independent"``: equal policies, independent outcomes within a pair, worst case p = 1/2
     (each pair discordant w.p. 1/2, then a fair coin).  ``null="discordant"``: every pair discordant,
     a fair coin (worst case whatever the within-pair dependence).
+
+    Parameters
+    ----------
+    boundary : numpy.ndarray of int
+        The rejection region: ``boundary[n-1] = k*(n)``, the discordant wins one side needs after
+        n discordant pairs to be declared better (0 = no rejection at n); its length is n_max.
+    null : {"independent", "discordant"}
+        The null hypothesis of equal policies: "independent" (independent outcomes within a pair,
+        worst case p = 1/2: each pair discordant w.p. 1/2, then a fair coin) or "discordant"
+        (every pair discordant and a fair coin: the worst case whatever the within-pair
+        dependence).
+
+    Returns
+    -------
+    p_a, p_b : float
+        The worst-case type-I error on each side: P(declare "a>b") and P(declare "b>a") under
+        `null` (their sum is the strict-mode type-I error).
+
+    Raises
+    ------
+    ValueError
+        If `null` is not one of `NULLS`.
     """
     if null not in NULLS:
         raise ValueError(f"null must be one of {NULLS}, got {null!r}")
@@ -496,8 +606,32 @@ def type_one_error_for_boundary(boundary: np.ndarray,
 
 def type_one_error_bound_for_boundary(boundary: np.ndarray,
                                       null: Null = "independent") -> tuple[float, float, float]:
-    """Rigorous upper bounds (P(a>b), P(b>a), P(any)) on the worst-case null error of ``boundary``:
-    float rounding of the DP and the left-out terms (each below 1e-40) included."""
+    """Rigorous upper bounds (P(a>b), P(b>a), P(any)) on the worst-case null error of ``boundary``.
+
+    Float rounding of the DP and the left-out terms (each below 1e-40) are included.
+
+    Parameters
+    ----------
+    boundary : numpy.ndarray of int
+        The rejection region: ``boundary[n-1] = k*(n)``, the discordant wins one side needs after
+        n discordant pairs to be declared better (0 = no rejection at n); its length is n_max.
+    null : {"independent", "discordant"}
+        The null hypothesis of equal policies: "independent" (independent outcomes within a pair,
+        worst case p = 1/2: each pair discordant w.p. 1/2, then a fair coin) or "discordant"
+        (every pair discordant and a fair coin: the worst case whatever the within-pair
+        dependence).
+
+    Returns
+    -------
+    upper_a, upper_b, upper_total : float
+        Upper bounds on P(declare "a>b"), P(declare "b>a") and P(declare either side) under
+        `null`; the calibration checks its constraint on these.
+
+    Raises
+    ------
+    ValueError
+        If `null` is not one of `NULLS`.
+    """
     if null not in NULLS:
         raise ValueError(f"null must be one of {NULLS}, got {null!r}")
     e = _null_errors_bounded(boundary, null)
@@ -534,6 +668,26 @@ def operating_characteristics_for_boundary(
     is the discordant-walk first-passage law ``f_a(d)`` mixed over the Binomial(i-1, r) count of
     earlier discordant pairs (r = discordance probability).  This equals the pair-level DP over
     (pairs, discordant count, wins) exactly, at O(n_max^2) cost.
+
+    Parameters
+    ----------
+    boundary : numpy.ndarray of int
+        The rejection region: ``boundary[n-1] = k*(n)``, the discordant wins one side needs after
+        n discordant pairs to be declared better (0 = no rejection at n); its length is n_max.
+    p_a, p_b : float
+        The success probabilities of A and B on every pair, in [0, 1]; outcomes are independent
+        within and across pairs. p_a == p_b gives the type-I error, p_a != p_b the power.
+
+    Returns
+    -------
+    OperatingCharacteristics
+        P(declare "a>b"), P(declare "b>a"), P(undecided), the expected number of pairs used
+        (n_max when undecided) and the stopping-time pmf over pairs 1..n_max.
+
+    Raises
+    ------
+    ValueError
+        If p_a or p_b is not a probability in [0, 1].
     """
     p_a = _check_prob(p_a, "p_a")
     p_b = _check_prob(p_b, "p_b")
@@ -875,7 +1029,39 @@ def _calibrate_cached(n_max: int, alpha: float, mode: Mode, null: Null) -> LaiCa
 
 def calibrate(n_max: int, alpha: float = 0.05, mode: Mode = "strict",
               null: Null = "independent", *, use_cache: bool = True) -> LaiCalibration:
-    """Exactly calibrate Lai's constant ``c`` under ``null`` (see the module docstring)."""
+    """Exactly calibrate Lai's constant ``c`` under ``null`` (see the module docstring).
+
+    Parameters
+    ----------
+    n_max : int
+        The budget: the most pairs the test may use (>= 1).
+    alpha : float
+        The type-I error target, 0 < alpha < 1: in strict mode the bound on the probability of
+        declaring either side when the two success rates are equal (each side <= alpha/2); in
+        per-direction mode the bound on each side separately.
+    mode : {"strict", "per-direction"}
+        Whether `alpha` bounds both sides together ("strict") or each side ("per-direction").
+    null : {"independent", "discordant"}
+        The null hypothesis of equal policies: "independent" (independent outcomes within a pair,
+        worst case p = 1/2: each pair discordant w.p. 1/2, then a fair coin) or "discordant"
+        (every pair discordant and a fair coin: the worst case whatever the within-pair
+        dependence).
+    use_cache : bool
+        Use the in-memory and on-disk calibration caches (False: always recompute).
+
+    Returns
+    -------
+    LaiCalibration
+        The calibrated ``c`` (inside the feasible interval), its supremum ``c_sup``, the boundary
+        ``k*(n)`` that defines the test, and its exact worst-case null errors and their rigorous
+        upper bound (checked against the constraint).
+
+    Raises
+    ------
+    ValueError
+        If n_max is not an integer >= 1, alpha not strictly between 0 and 1, or mode or null is
+        not one of its words.
+    """
     n_max, alpha, mode, null = _check_params(n_max, alpha, mode, null)
     if not use_cache:
         return _calibrate_uncached(n_max, alpha, mode, null)
@@ -884,7 +1070,24 @@ def calibrate(n_max: int, alpha: float = 0.05, mode: Mode = "strict",
 
 def lai_boundary(n_max: int, alpha: float = 0.05, mode: Mode = "strict",
                  null: Null = "independent") -> np.ndarray:
-    """Read-only ``k*(n)``, n = 1..n_max, of the calibrated test (cached in memory and on disk)."""
+    """Read-only ``k*(n)``, n = 1..n_max, of the calibrated test (cached in memory and on disk).
+
+    Parameters
+    ----------
+    n_max, alpha, mode, null
+        As in :func:`calibrate`.
+
+    Returns
+    -------
+    numpy.ndarray of int
+        ``boundary[n-1] = k*(n)``: the discordant wins one side needs after n discordant pairs to
+        be declared better (0 = no rejection at n).
+
+    Raises
+    ------
+    ValueError
+        As :func:`calibrate`.
+    """
     return calibrate(n_max, alpha, mode, null).boundary
 
 
@@ -942,6 +1145,11 @@ class LaiTest:
     ``alpha``; ``type_one_error`` is the exact worst case (p = 1/2).  ``null="discordant"``: the
     same for any within-pair dependence, as long as a discordant pair favours A or B with
     probability 1/2 (more conservative).  In per-direction mode each side separately is <= ``alpha``.
+
+    Parameters
+    ----------
+    n_max, alpha, mode, null
+        As in :func:`calibrate` (the test is calibrated, or read from the cache, on construction).
     """
 
     def __init__(self, n_max: int, alpha: float = 0.05, mode: Mode = "strict",
@@ -968,6 +1176,21 @@ class LaiTest:
         """Feed one pair (outcome of A, outcome of B) and return the current decision.
 
         Once decided the decision (and the counts) stay fixed; feeding more than n_max pairs raises.
+
+        Parameters
+        ----------
+        a, b : bool
+            This pair's outcomes (success = True, or 0/1) of policy A and policy B.
+
+        Returns
+        -------
+        Decision
+            "a>b", "b>a" or "undecided" after this pair.
+
+        Raises
+        ------
+        ValueError
+            If an outcome is not boolean-like or this pair exceeds the budget n_max.
         """
         a_ = _as_bool(a, "a")
         b_ = _as_bool(b, "b")
@@ -996,8 +1219,27 @@ class LaiTest:
                          self.mode)
 
     def run(self, xa: Any, xb: Any) -> LaiResult:
-        """Run the test on whole outcome sequences (pair i = (xa[i], xb[i])); stops at the first
-        crossing.  Independent of :meth:`update` state.  Vectorised: O(len) numpy work."""
+        """Run the test on whole outcome sequences (pair i = (xa[i], xb[i])); stops at the first crossing.
+
+        Independent of :meth:`update` state.  Vectorised: O(len) numpy work.
+
+        Parameters
+        ----------
+        xa, xb : array_like of bool
+            The paired outcomes (success = True, or 0/1) of A and B, of equal length <= n_max.
+
+        Returns
+        -------
+        LaiResult
+            The decision, the pair it was reached at (the number of pairs when undecided) and the
+            discordant counts there; pairs after a decision are ignored.
+
+        Raises
+        ------
+        ValueError
+            If xa or xb is not a 1-D sequence of boolean-like outcomes, or their lengths differ or
+            exceed n_max.
+        """
         a = _as_bool_array(xa, "xa")
         b = _as_bool_array(xb, "xb")
         if len(a) != len(b):
@@ -1012,8 +1254,25 @@ class LaiTest:
                          self.alpha, self.c, self.mode)
 
     def operating_characteristics(self, p_a: float, p_b: float) -> OperatingCharacteristics:
-        """Exact P(a>b), P(b>a), P(undecided), E[pairs] and stopping-time pmf for independent
-        Bernoulli(p_a), Bernoulli(p_b) outcomes per pair."""
+        """Exact P(a>b), P(b>a), P(undecided), E[pairs] and stopping-time pmf of this test.
+
+        Outcomes are independent Bernoulli(p_a), Bernoulli(p_b) per pair.
+
+        Parameters
+        ----------
+        p_a, p_b : float
+            The success probabilities of A and B, in [0, 1] (equal: type-I error; unequal: power).
+
+        Returns
+        -------
+        OperatingCharacteristics
+            See :func:`operating_characteristics_for_boundary`.
+
+        Raises
+        ------
+        ValueError
+            If p_a or p_b is not a probability in [0, 1].
+        """
         return operating_characteristics_for_boundary(self.boundary, p_a, p_b)
 
     def __repr__(self) -> str:

@@ -22,6 +22,7 @@ MODULES: tuple[str, ...] = (
     "lbmstats.pairtests",
     "lbmstats.validation",
     "lbmstats.cld",
+    "lbmstats.lai",
 )
 
 
