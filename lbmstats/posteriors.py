@@ -66,6 +66,21 @@ class BetaPosterior:
     a = prior[0] + successes, b = prior[1] + n - successes.  The default prior Beta(1, 1) is
     uniform on [0, 1]; then the posterior mean (s + 1) / (n + 2) is Laplace's rule of succession.
     n = 0 is allowed: the posterior is then the prior.
+
+    Parameters
+    ----------
+    successes : int
+        The number s of successful rollouts (a whole number; 3.0 is accepted), 0 <= s <= n.
+    n : int
+        The number of rollouts (a whole number >= 0).
+    prior : tuple of float
+        The Beta(a0, b0) prior of the success rate, a0, b0 positive and finite.
+
+    Raises
+    ------
+    ValueError
+        If a count is not a non-negative whole number, successes exceeds n, or the prior is not
+        a pair of positive finite numbers.
     """
 
     def __init__(self, successes: int, n: int, prior: tuple[float, float] = (1.0, 1.0)) -> None:
@@ -89,7 +104,26 @@ class BetaPosterior:
 
     @classmethod
     def from_outcomes(cls, outcomes: Iterable[Any], prior: tuple[float, float] = (1.0, 1.0)) -> BetaPosterior:
-        """Posterior from per-rollout outcomes: booleans or the numbers 0/1 (anything else raises)."""
+        """Posterior from per-rollout outcomes: booleans or the numbers 0/1 (anything else raises).
+
+        Parameters
+        ----------
+        outcomes : iterable
+            One outcome per rollout: True/1 for a success, False/0 for a failure (1-D).
+        prior : tuple of float
+            The Beta(a0, b0) prior of the success rate, a0, b0 positive and finite.
+
+        Returns
+        -------
+        BetaPosterior
+            Beta(a0 + s, b0 + n - s) for s successes among the n outcomes.
+
+        Raises
+        ------
+        ValueError
+            If `outcomes` is not one-dimensional, an outcome is not a boolean or 0/1 (the message
+            names its index), or the prior is invalid.
+        """
         arr = np.asarray(list(outcomes) if not isinstance(outcomes, np.ndarray) else outcomes)
         if arr.ndim != 1:
             raise ValueError(f"outcomes must be one-dimensional, got shape {arr.shape}")
@@ -143,18 +177,53 @@ class BetaPosterior:
         return stats.beta(self.a, self.b)
 
     def density(self, grid: Any) -> np.ndarray:
-        """Analytic posterior pdf at the points of `grid` (scipy.stats.beta.pdf; 0 outside [0, 1])."""
+        """Analytic posterior pdf at the points of `grid` (scipy.stats.beta.pdf; 0 outside [0, 1]).
+
+        Parameters
+        ----------
+        grid : array_like of float
+            Values of the success rate p at which to evaluate the density.
+
+        Returns
+        -------
+        numpy.ndarray of float
+            The posterior density of p at `grid`, of its shape.
+        """
         from scipy import stats
 
         return np.asarray(stats.beta.pdf(np.asarray(grid, dtype=float), self.a, self.b), dtype=float)
 
     def cdf(self, x: Any) -> Any:
-        """Posterior probability P(p <= x) (0 below 0, 1 above 1)."""
+        """Posterior probability P(p <= x) (0 below 0, 1 above 1).
+
+        Parameters
+        ----------
+        x : float or array_like of float
+            Value(s) of the success rate p.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The posterior probability that the success rate is at most x; a float for a scalar
+            x, an array of x's shape otherwise.
+        """
         out = special.betainc(self.a, self.b, np.clip(x, 0.0, 1.0))
         return float(out) if np.ndim(out) == 0 else out
 
     def ppf(self, q: Any) -> Any:
-        """Posterior quantile function (inverse of `cdf`; NaN outside [0, 1])."""
+        """Posterior quantile function (inverse of `cdf`; NaN outside [0, 1]).
+
+        Parameters
+        ----------
+        q : float or array_like of float
+            Posterior probabilities, in [0, 1].
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The success rate below which the posterior puts mass q; a float for a scalar q, an
+            array of q's shape otherwise.
+        """
         out = special.betaincinv(self.a, self.b, q)
         return float(out) if np.ndim(out) == 0 else out
 
@@ -163,7 +232,25 @@ class BetaPosterior:
         return float(special.xlogy(self.a - 1.0, x) + special.xlog1py(self.b - 1.0, -x))
 
     def rvs(self, size: int, seed: int) -> np.ndarray:
-        """`size` independent draws of p from the posterior, reproducible from `seed`."""
+        """`size` independent draws of p from the posterior, reproducible from `seed`.
+
+        Parameters
+        ----------
+        size : int
+            The number of draws (>= 0).
+        seed : int
+            The seed of numpy.random.default_rng (>= 0).
+
+        Returns
+        -------
+        numpy.ndarray of float
+            The draws of the success rate p from Beta(a, b).
+
+        Raises
+        ------
+        ValueError
+            If size or seed is not a non-negative integer.
+        """
         size = _check_count("size", size)
         rng = np.random.default_rng(_check_seed(seed))
         return rng.beta(self.a, self.b, size=size)
@@ -180,6 +267,23 @@ class BetaPosterior:
         0 or 1.  For the flat Beta(1, 1) every interval of length `level` is shortest; the central
         one is returned.  For a U-shaped posterior (a, b < 1) the highest density *region* is two
         pieces; the shortest single interval (which touches 0 or 1) is returned.
+
+        Parameters
+        ----------
+        level : float
+            The posterior probability that the success rate lies in the interval, in (0, 1).
+        kind : {"equal-tailed", "hdi"}
+            Equal-tailed quantiles or the highest density interval.
+
+        Returns
+        -------
+        Interval
+            (low, high) of the credible interval of p.
+
+        Raises
+        ------
+        ValueError
+            If level is not strictly between 0 and 1 or kind is not one of its words.
         """
         lv = _check_level(level)
         if kind == "equal-tailed":
@@ -295,6 +399,26 @@ def snap_to_support(values: Any, support: np.ndarray, atol: float = 1e-6) -> np.
 
     Every value must lie within `atol` of a support point; otherwise ValueError names the value,
     its index and the support.
+
+    Parameters
+    ----------
+    values : array_like of float
+        Per-rollout task completion values in [0, 1] (a scalar is one value).
+    support : numpy.ndarray of float
+        The attainable values, sorted and unique (see `tc_support`).
+    atol : float
+        The largest distance allowed between a value and its support point.
+
+    Returns
+    -------
+    numpy.ndarray of int
+        For each value the index of its nearest support point (ties go to the lower point).
+
+    Raises
+    ------
+    ValueError
+        If a value is not a finite number in [0, 1], the values are not 1-D, or a value is more
+        than `atol` from every support point.
     """
     vals = _as_values(values)
     sup = np.asarray(support, dtype=float)
@@ -322,6 +446,27 @@ def tc_support(n_milestones: int | Iterable[int] | None = None, observed: Any = 
     {0, 1/6, 1/4, 1/3, 1/2, 2/3, 3/4, 5/6, 1}).  Without `n_milestones`: the unique `observed`
     values.  When both are given, every observed value must lie within `atol` of the support
     (ValueError naming the offending value otherwise).
+
+    Parameters
+    ----------
+    n_milestones : int or iterable of int, optional
+        The milestone count M of the task (or of each task of an aggregate), >= 1.
+    observed : array_like of float, optional
+        Observed task completion values in [0, 1].
+    atol : float
+        The tolerance for an observed value to count as a support point.
+
+    Returns
+    -------
+    numpy.ndarray of float
+        The support v_1 < ... < v_K of the task completion outcome.
+
+    Raises
+    ------
+    ValueError
+        If neither argument is given, `observed` alone is empty, a milestone count is not a
+        positive integer (or none is given), an observed value is not a number in [0, 1], or an
+        observed value is off the milestone grid.
     """
     if n_milestones is None:
         if observed is None:
@@ -362,6 +507,24 @@ def tc_prior_concentration(prior: float | TcPriorName, n_support: int) -> float:
     """Dirichlet concentration per support point of a named prior (or a number >= 0 as is).
 
     "perks" -> 1/K, "uniform" -> 1, "bootstrap" -> 0, for K = `n_support` points.
+
+    Parameters
+    ----------
+    prior : float or {"perks", "uniform", "bootstrap"}
+        A name from `TC_PRIORS` or a concentration per support point (finite, >= 0).
+    n_support : int
+        The number K of support points (used by "perks").
+
+    Returns
+    -------
+    float
+        The Dirichlet parameter added to each support point's count: the prior's pseudo-rollouts
+        per point.
+
+    Raises
+    ------
+    ValueError
+        If `prior` is an unknown name, or not a finite number >= 0.
     """
     if isinstance(prior, str):
         if prior not in TC_PRIORS:
@@ -379,10 +542,16 @@ def tc_prior_concentration(prior: float | TcPriorName, n_support: int) -> float:
 class DirichletMeanPosterior:
     """Posterior of the mean task completion mu = sum_j w_j v_j under a Dirichlet model.
 
-    values: per-rollout task completion in [0, 1] (non-empty).
-    support: the attainable values v_j (see `tc_support`); default: the unique observed values.
-        Observed values are snapped to the nearest support point within `atol` (default 1e-6).
-    prior: a name from `TC_PRIORS` or a Dirichlet concentration per support point (>= 0).
+    Parameters
+    ----------
+    values : array_like of float
+        Per-rollout task completion in [0, 1] (non-empty).
+    support : array_like of float, optional
+        The attainable values v_j (see `tc_support`), sorted without duplicates; default: the
+        unique observed values. Observed values are snapped to the nearest support point within
+        `atol`.
+    prior : float or {"perks", "uniform", "bootstrap"}
+        A name from `TC_PRIORS` or a Dirichlet concentration per support point (>= 0).
         "perks" (default) is 1/K per point for K support points: one pseudo-rollout in total,
         spread over the support; its 95% interval's frequentist coverage was measured at
         0.927-0.963 on a grid of true distributions (docs/posteriors.md).  "uniform" (= 1.0) is
@@ -390,12 +559,23 @@ class DirichletMeanPosterior:
         posterior of mu towards the support mean (0.5 for k/M grids): the posterior mean is
         (n * xbar + K * vbar) / (n + K).  "bootstrap" (= 0.0) is the Bayesian bootstrap:
         Dirichlet(counts) over the observed values only (the support is reduced to them).
-    boundary: the interval convention of Brown, Cai & DasGupta (2001) for the Jeffreys interval,
+    n_draws, seed : int
+        The number of posterior draws of mu behind `interval`/`density`/`draws` (>= 1), taken
+        lazily on first use from numpy.random.default_rng(seed) (seed >= 0) and cached.
+    atol : float
+        The snapping tolerance (default 1e-6).
+    boundary : bool, optional
+        The interval convention of Brown, Cai & DasGupta (2001) for the Jeffreys interval,
         carried over: when every rollout sits at the top support point the interval's upper end is
         that point, and when every rollout sits at the bottom point its lower end is.  Default: on
         for "perks", off otherwise (so "uniform" gives the paper's plain equal-tailed interval).
-    n_draws, seed: the number of posterior draws of mu behind `interval`/`density`/`draws`, taken
-        lazily on first use from numpy.random.default_rng(seed) and cached.
+
+    Raises
+    ------
+    ValueError
+        If there are no values, a value or support point is not a finite number in [0, 1], the
+        support is empty or not increasing, a value is off the support, n_draws < 1, seed is not
+        a non-negative integer, or the prior is invalid.
     """
 
     def __init__(self, values: Any, support: Any = None, prior: float | TcPriorName = DEFAULT_TC_PRIOR,
@@ -494,6 +674,21 @@ class DirichletMeanPosterior:
         With `boundary` (default for the "perks" prior) an end is moved to the support's top
         (bottom) point when every rollout sits there, so that a policy that completed every
         rollout is not excluded from its own interval (the posterior mass is then (1+level)/2).
+
+        Parameters
+        ----------
+        level : float
+            The posterior probability the interval is to hold, in (0, 1).
+
+        Returns
+        -------
+        Interval
+            (low, high) of the credible interval of the mean task completion mu.
+
+        Raises
+        ------
+        ValueError
+            If level is not strictly between 0 and 1.
         """
         lv = _check_level(level)
         lo, hi = _interval_from_draws(self.draws[None, :], self.counts[None, :], lv, self.boundary,
@@ -507,6 +702,18 @@ class DirichletMeanPosterior:
         (default) the KDE is reflected at those bounds, so no mass leaks outside them and the
         density integrates to 1 over them (0 outside).  reflect=False gives the plain KDE.
         A degenerate posterior (point mass) returns zeros.
+
+        Parameters
+        ----------
+        grid : array_like of float
+            Values of the mean task completion mu at which to evaluate the density.
+        reflect : bool
+            Reflect the KDE at the smallest and largest support point carrying mass.
+
+        Returns
+        -------
+        numpy.ndarray of float
+            The estimated posterior density of mu at `grid`, of its shape.
         """
         x = np.asarray(grid, dtype=float)
         if self.is_degenerate or np.ptp(self.draws) == 0.0:
@@ -548,12 +755,40 @@ def dirichlet_mean_intervals(counts: Any, support: Any, prior: float | TcPriorNa
                              boundary: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Intervals of `DirichletMeanPosterior` for many count vectors at once (coverage studies).
 
-    counts: (R, K) rollout counts on the K points of `support` (rows: independent data sets).
-    Returns the arrays (lo, hi) of the R equal-tailed intervals at `level` under `prior`, with the
-    same boundary convention and interval rule as `DirichletMeanPosterior.interval`, from
-    `n_draws` draws per row.  All rows share one generator, default_rng(seed), consumed row after
-    row, so row 0 equals `DirichletMeanPosterior(..., seed=seed).interval(level)` exactly when
-    every support point has positive concentration (true for "perks" and "uniform").
+    The intervals have the same boundary convention and interval rule as
+    `DirichletMeanPosterior.interval`.  All rows share one generator, default_rng(seed), consumed
+    row after row, so row 0 equals `DirichletMeanPosterior(..., seed=seed).interval(level)` exactly
+    when every support point has positive concentration (true for "perks" and "uniform").
+
+    Parameters
+    ----------
+    counts : array_like, shape (R, K)
+        Rollout counts on the K points of `support` (rows: independent data sets), non-negative
+        integers with at least one rollout per row.
+    support : array_like of float
+        The K attainable task completion values, in [0, 1].
+    prior : float or {"perks", "uniform", "bootstrap"}
+        As in `DirichletMeanPosterior`.
+    level : float
+        The posterior probability each interval is to hold, in (0, 1).
+    n_draws : int
+        Posterior draws of mu per row (>= 1).
+    seed : int
+        The seed of the one generator (>= 0).
+    boundary : bool, optional
+        The boundary convention; default: on for "perks", off otherwise.
+
+    Returns
+    -------
+    lo, hi : numpy.ndarray of float
+        The ends of the R equal-tailed credible intervals of the mean task completion at `level`
+        under `prior`.
+
+    Raises
+    ------
+    ValueError
+        If counts does not have shape (R, K), holds a negative or fractional count or an empty
+        row, or a support value, level, n_draws, seed or prior is invalid.
     """
     c = np.asarray(counts, dtype=float)
     sup = _as_values(support, what="support value")
@@ -611,6 +846,8 @@ def reflected_gaussian_kde(values: Any, h: float, points: Any, low: float, high:
         Where to evaluate; the result has its shape.
     low, high : float
         The bounds of the sample's range, low <= high.
+    assume_sorted : bool
+        Trust that `values` is already in ascending order (skip the sort).
 
     Returns
     -------

@@ -17,6 +17,7 @@ from typing import Any
 import pytest
 
 MODULES: tuple[str, ...] = (
+    "lbmstats.posteriors",
     "lbmstats.multiplicity",
     "lbmstats.stopping_rule",
     "lbmstats.pairtests",
