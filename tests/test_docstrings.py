@@ -24,7 +24,15 @@ MODULES: tuple[str, ...] = (
     "lbmstats.validation",
     "lbmstats.cld",
     "lbmstats.lai",
-)
+    "lbmstats.sequential_family",
+    "lbmstats.dependence",
+    "lbmstats.compare",
+    "lbmstats.schema",
+    "lbmstats.results",
+    "lbmstats.against",
+    "lbmstats.plots",
+    "lbmstats.atomic",
+)  # lbmstats._lai_dp is documented too, but its one function is numba-compiled (not a Python function)
 
 
 def _public_callables(module_name: str) -> Iterator[tuple[str, Callable[..., Any]]]:
@@ -67,6 +75,6 @@ def test_numpydoc_sections(fn: Callable[..., Any]) -> None:
     if params:
         assert _has_section(doc, "Parameters"), f"no numpydoc Parameters section (takes {params})"
         for p in params:
-            assert re.search(rf"^(\w+, )*{p}\b", doc, re.MULTILINE), f"parameter {p!r} not documented"
+            assert re.search(rf"^(\*{{0,2}}\w+, )*\*{{0,2}}{p}\b", doc, re.MULTILINE), f"parameter {p!r} not documented"
     if sig.return_annotation not in (None, "None", inspect.Signature.empty) and params:
         assert _has_section(doc, "Returns"), "no numpydoc Returns section"
