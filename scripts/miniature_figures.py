@@ -10,7 +10,8 @@ data_fraction column) and writes, under OUT_DIR/figures/:
                                    (Dirichlet, lbmstats' default prior)
   summary.json / summary.md        the numbers behind both, and the data-efficiency ratio
 Data-efficiency: for each target and condition, the smallest fraction f at which the finetuned
-policy's posterior mean success reaches single-task's at 100 % (None if none does); the ratio is
+policy's posterior mean success reaches single-task's at 100 % (None if none does, and undefined
+when single-task at 100 % had no success at all); the ratio is
 100 % / f (how many times less target data the finetuned policy needed). It is a point-estimate
 summary; which differences are significant is what `lbmstats compare` says.
 """
@@ -57,11 +58,14 @@ def efficiency(s: pd.DataFrame) -> list[dict[str, object]]:
         if full.empty or ft.empty:
             continue
         bar = float(full["success_mean"].iloc[0])
-        reached = ft[ft["success_mean"] >= bar]
+        # undefined when single-task at 100 % never succeeded: every policy "matches" a floor
+        defined = int(full["successes"].iloc[0]) > 0
+        reached = ft[ft["success_mean"] >= bar] if defined else ft.iloc[:0]
         pct = int(reached["percent"].iloc[0]) if len(reached) else None
         out.append({"task": task, "condition": cond, "single_task_100_success": bar,
                     "smallest_finetuned_percent_matching": pct,
-                    "data_efficiency_ratio": (100 / pct) if pct else None})
+                    "data_efficiency_ratio": (100 / pct) if pct else None,
+                    "note": None if defined else "undefined: single-task at 100 % had no success"})
     return out
 
 
@@ -101,7 +105,8 @@ def main(out_dir: str) -> None:
     lines += ["", "| task | condition | single-task 100 % success | smallest finetuned % matching it | ratio |",
               "|---|---|---|---|---|"]
     for e in eff:
-        ratio = f"{e['data_efficiency_ratio']:.1f}x" if e["data_efficiency_ratio"] else "not reached"
+        ratio = (f"{e['data_efficiency_ratio']:.1f}x" if e["data_efficiency_ratio"]
+                 else (e["note"] or "not reached"))
         lines.append(f"| {e['task']} | {e['condition']} | {e['single_task_100_success']:.3f} | "
                      f"{e['smallest_finetuned_percent_matching'] or '-'} | {ratio} |")
     atomic_write_bytes(figs / "summary.md", ("\n".join(lines) + "\n").encode())
