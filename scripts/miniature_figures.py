@@ -76,7 +76,7 @@ def chart(s: pd.DataFrame, mean: str, low: str, high: str, title: str) -> alt.Fa
         color=alt.Color("kind:N", title="policy", scale=alt.Scale(domain=["finetuned", "single_task"])),
     )
     line = base.mark_line(point=True).encode(y=alt.Y(f"{mean}:Q", title=title, scale=alt.Scale(domain=[0, 1])))
-    bars = base.mark_errorbar().encode(y=f"{low}:Q", y2=f"{high}:Q")
+    bars = base.mark_errorbar().encode(y=alt.Y(f"{low}:Q", title=title), y2=f"{high}:Q")
     return (bars + line).properties(width=220, height=180).facet(
         column=alt.Column("task:N", title=None), row=alt.Row("condition:N", title=None))
 
@@ -88,10 +88,12 @@ def main(out_dir: str) -> None:
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
     for name, cols, title in (("success_vs_fraction", ("success_mean", "success_low", "success_high"),
-                               "success rate (Beta posterior, 95% CI)"),
+                               "success rate"),
                               ("completion_vs_fraction", ("tc_mean", "tc_low", "tc_high"),
-                               "task completion (Dirichlet posterior, 95% CI)")):
-        c = chart(s, *cols, title).properties(title=f"{title} against data fraction; seed {SEED}")
+                               "task completion")):
+        what = "Beta(1, 1) posterior" if name.startswith("success") else "Dirichlet posterior, prior perks"
+        c = chart(s, *cols, title).properties(
+            title=f"{title} against data fraction ({what}: mean and 95% credible interval; seed {SEED})")
         for ext in ("png", "svg"):
             c.save(str(figs / f"{name}.{ext}"))
     eff = efficiency(s)
