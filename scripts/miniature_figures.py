@@ -8,7 +8,9 @@ data_fraction column) and writes, under OUT_DIR/figures/:
                                    (uniform Beta(1, 1) prior), per target and condition
   completion_vs_fraction.{png,svg} posterior mean task completion, 95 % credible intervals
                                    (Dirichlet, lbmstats' default prior)
-  summary.json / summary.md        the numbers behind both, and the data-efficiency ratio
+  summary.json / summary.md        the numbers behind both, the data-efficiency ratio and, when
+                                   step 5's OUT_DIR/compare_by_fraction.json and compare_all.json
+                                   exist, the issue's pass mark read off them (see pass_mark)
 Data-efficiency: for each target and condition, the smallest fraction f at which the finetuned
 policy's posterior mean success reaches single-task's at 100 % (None if none does, and undefined
 when single-task at 100 % had no success at all); the ratio is
@@ -69,6 +71,57 @@ def efficiency(s: pd.DataFrame) -> list[dict[str, object]]:
     return out
 
 
+def _decision(results: list[dict], metric: str, task: str, cond: str, better: str, worse: str) -> str | None:
+    """`lbmstats compare` JSON's decision for `better` against `worse` in one group, oriented:
+    "better" (better significantly better), "worse", "undecided"; None when the pair is absent."""
+    for r in results:
+        g = r["group"]
+        if r["metric"] != metric or g.get("task") != task or g.get("condition") != cond:
+            continue
+        for p in r["pairs"]:
+            if {p["a"], p["b"]} != {better, worse}:
+                continue
+            if p["decision"] == "undecided":
+                return "undecided"
+            winner = p["a"] if p["decision"] == "a>b" else p["b"]
+            return "better" if winner == better else "worse"
+    return None
+
+
+SMALLEST = (10, 25)      # "the smallest data fractions" (issue 13), both must show finetuned better
+AT_MOST_HALF = (10, 25, 50)
+
+
+def pass_mark(by_fraction: dict, across: dict, tasks: list[str], conditions: list[str]) -> list[dict[str, object]]:
+    """Issue 13's pass mark per target and condition, read off two `lbmstats compare` JSON outputs.
+
+    A: finetuned is significantly better than single-task in success (Lai's paired test, Bonferroni;
+    the letters of `compare --by domain,condition,data_fraction`) at each of the SMALLEST fractions.
+    B: finetuned at 50 % is not significantly worse than single-task at 100 % in success (the
+    8-policy family of `compare --by domain,condition`, Bonferroni over its 28 pairs); the smallest
+    fraction <= 50 % for which that holds is reported too. "Not significantly worse" is not
+    equivalence: a test with little power passes B easily, so the per-policy intervals are beside it.
+    Task completion (Welch) is listed for the same pairs, not judged. A target passes when A and B hold.
+    """
+    rows = []
+    for task in tasks:
+        for cond in conditions:
+            row: dict[str, object] = {"task": task, "condition": cond}
+            for metric in ("success", "task_completion"):
+                for pct in SMALLEST:
+                    row[f"{metric}_ft_vs_st_{pct}"] = _decision(
+                        by_fraction["results"], metric, task, cond, f"finetuned_{pct}", f"single_task_{pct}")
+                for pct in AT_MOST_HALF:
+                    row[f"{metric}_ft{pct}_vs_st100"] = _decision(
+                        across["results"], metric, task, cond, f"finetuned_{pct}", "single_task_100")
+            a = all(row[f"success_ft_vs_st_{pct}"] == "better" for pct in SMALLEST)
+            b = row["success_ft50_vs_st100"] in ("better", "undecided")
+            ok = [pct for pct in AT_MOST_HALF if row[f"success_ft{pct}_vs_st100"] in ("better", "undecided")]
+            row.update({"A": a, "B": b, "smallest_not_worse_percent": ok[0] if ok else None, "passes": a and b})
+            rows.append(row)
+    return rows
+
+
 def chart(s: pd.DataFrame, mean: str, low: str, high: str, title: str) -> alt.FacetChart:
     base = alt.Chart(s).encode(
         x=alt.X("percent:Q", title="target demonstrations used (%)", scale=alt.Scale(type="log"),
@@ -97,8 +150,14 @@ def main(out_dir: str) -> None:
         for ext in ("png", "svg"):
             c.save(str(figs / f"{name}.{ext}"))
     eff = efficiency(s)
+    marks = None
+    if (out / "compare_by_fraction.json").exists() and (out / "compare_all.json").exists():
+        marks = pass_mark(json.loads((out / "compare_by_fraction.json").read_text()),
+                          json.loads((out / "compare_all.json").read_text()),
+                          sorted(s["task"].unique()), sorted(s["condition"].unique()))
     atomic_write_bytes(figs / "summary.json", json.dumps({"per_policy": s.to_dict("records"),
-                                                           "data_efficiency": eff}, indent=1).encode())
+                                                           "data_efficiency": eff, "pass_mark": marks},
+                                                          indent=1).encode())
     lines = ["| task | condition | policy | successes / n | success (95% CI) | task completion (95% CI) |",
              "|---|---|---|---|---|---|"]
     for r in s.sort_values(["task", "condition", "kind", "percent"]).itertuples():
@@ -111,6 +170,24 @@ def main(out_dir: str) -> None:
                  else (e["note"] or "not reached"))
         lines.append(f"| {e['task']} | {e['condition']} | {e['single_task_100_success']:.3f} | "
                      f"{e['smallest_finetuned_percent_matching'] or '-'} | {ratio} |")
+    if marks is not None:
+        lines += ["", "Pass mark (issue 13; success, Lai's paired test with Bonferroni; see pass_mark in "
+                  "scripts/miniature_figures.py): A = finetuned better than single-task at 10 % and 25 %; "
+                  "B = finetuned at 50 % not worse than single-task at 100 %. Cells: finetuned's side of "
+                  "the success decision (task completion, Welch, in brackets).", "",
+                  "| task | condition | ft vs st at 10 % | at 25 % | ft 10 % vs st 100 % | ft 25 % vs st 100 % "
+                  "| ft 50 % vs st 100 % | A | B | passes |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for m in marks:
+            def cell(key: str, m: dict[str, object] = m) -> str:
+                return f"{m['success_' + key]} ({m['task_completion_' + key]})"
+            lines.append(f"| {m['task']} | {m['condition']} | {cell('ft_vs_st_10')} | {cell('ft_vs_st_25')} | "
+                         f"{cell('ft10_vs_st100')} | {cell('ft25_vs_st100')} | {cell('ft50_vs_st100')} | "
+                         f"{'yes' if m['A'] else 'no'} | {'yes' if m['B'] else 'no'} | "
+                         f"{'**yes**' if m['passes'] else 'no'} |")
+        for cond in sorted({str(m["condition"]) for m in marks}):
+            k = sum(bool(m["passes"]) for m in marks if m["condition"] == cond)
+            lines.append(f"\n{cond}: the pass mark holds on {k} of "
+                         f"{sum(m['condition'] == cond for m in marks)} targets (issue 13 asks for at least 2).")
     atomic_write_bytes(figs / "summary.md", ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
 

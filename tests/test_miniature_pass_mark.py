@@ -1,0 +1,52 @@
+"""The miniature experiment's pass mark (scripts/miniature_figures.py) reads decisions correctly."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+_spec = importlib.util.spec_from_file_location(
+    "miniature_figures", Path(__file__).resolve().parents[1] / "scripts" / "miniature_figures.py")
+assert _spec and _spec.loader
+mf = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(mf)
+
+GROUP = {"domain": "sim", "condition": "nominal", "task": "t"}
+
+
+def _result(metric: str, pairs: list[tuple[str, str, str]]) -> dict:
+    return {"metric": metric, "group": GROUP,
+            "pairs": [{"a": a, "b": b, "decision": d} for a, b, d in pairs]}
+
+
+def _jsons(ft_vs_st: dict[int, str], vs_full: dict[int, str]) -> tuple[dict, dict]:
+    # by fraction: one pair per fraction, written single-task first for 25 % (orientation must not matter)
+    by_fraction = {"results": []}
+    for pct, dec in ft_vs_st.items():
+        if pct == 25:
+            flipped = {"a>b": "b>a", "b>a": "a>b"}.get(dec, dec)
+            pair = (f"single_task_{pct}", f"finetuned_{pct}", flipped)
+        else:
+            pair = (f"finetuned_{pct}", f"single_task_{pct}", dec)
+        by_fraction["results"].append(_result("success", [pair]))
+    across = {"results": [_result("success", [("single_task_100", f"finetuned_{pct}",
+                                                {"a>b": "b>a", "b>a": "a>b"}.get(d, d))
+                                               for pct, d in vs_full.items()])]}
+    return by_fraction, across
+
+
+def test_pass_needs_both_small_fractions_and_not_worse_at_half():
+    bf, ac = _jsons({10: "a>b", 25: "a>b"}, {10: "b>a", 25: "b>a", 50: "undecided"})
+    (m,) = mf.pass_mark(bf, ac, ["t"], ["nominal"])
+    assert m["success_ft_vs_st_25"] == "better"       # the flipped pair is read from finetuned's side
+    assert m["success_ft10_vs_st100"] == "worse"
+    assert (m["A"], m["B"], m["passes"], m["smallest_not_worse_percent"]) == (True, True, True, 50)
+    assert m["task_completion_ft_vs_st_10"] is None   # no task-completion results given
+
+
+def test_fails_when_one_small_fraction_is_undecided_or_half_is_worse():
+    bf, ac = _jsons({10: "a>b", 25: "undecided"}, {10: "undecided", 25: "undecided", 50: "undecided"})
+    (m,) = mf.pass_mark(bf, ac, ["t"], ["nominal"])
+    assert (m["A"], m["B"], m["passes"], m["smallest_not_worse_percent"]) == (False, True, False, 10)
+    bf, ac = _jsons({10: "a>b", 25: "a>b"}, {10: "b>a", 25: "b>a", 50: "b>a"})
+    (m,) = mf.pass_mark(bf, ac, ["t"], ["nominal"])
+    assert (m["A"], m["B"], m["passes"], m["smallest_not_worse_percent"]) == (True, False, False, None)
