@@ -7,6 +7,7 @@ mid-chunk leaves no file (atomic write), so that chunk is simply rerun.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -39,12 +40,16 @@ class ChunkCache:
 
     def load(self, chunk: Chunk, predicates: bool = False) -> pd.DataFrame | None:
         """The finished chunk's rows (validated), or None when it must run (again)."""
-        from lbmstats.schema import read_rollouts
+        from lbmstats.schema import RolloutTableWarning, read_rollouts
 
         path = self.path(chunk)
         if not path.exists() or (predicates and not self.predicates(chunk).exists()):
             return None
-        return finalize(read_rollouts(path))
+        # the plausibility warnings (e.g. success=false at task_completion 1) name a chunk file the
+        # user never chose; the campaign's table is validated, and warns, once as a whole
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RolloutTableWarning)
+            return finalize(read_rollouts(path))
 
     def split(self, chunks: Iterable[Chunk], predicates: bool = False,
               ) -> tuple[dict[str, pd.DataFrame], list[Chunk]]:

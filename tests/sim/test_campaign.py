@@ -68,6 +68,31 @@ def test_serial_campaign_schema_pairs_and_resume(tmp_path, monkeypatch):
     pd.testing.assert_frame_equal(_outcomes(df), _outcomes(df3))
 
 
+def test_resumed_chunks_do_not_repeat_the_tables_warnings(tmp_path):
+    """A plausibility warning names the table the user wrote, once, not each cached chunk file."""
+    import warnings
+
+    from lbmstats.schema import RolloutTableWarning
+
+    out = tmp_path / "r.parquet"
+    args = (["stack_red_on_blue"], {"expert": ExpertFactory()}, ["nominal"])
+    run_campaign(*args, trials=2, seed=5, executor="serial", out=out, chunk_size=1, progress=False)
+    chunks = sorted((tmp_path / "r.parquet.chunks").glob("*.parquet"))
+    for c in chunks:  # every milestone reached and still no success: what the validation warns about
+        d = pd.read_parquet(c)
+        d["success"] = False
+        d["milestones"] = [[True] * len(m) for m in d["milestones"]]
+        d["task_completion"] = 1.0
+        d.to_parquet(c)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        df = run_campaign(*args, trials=2, seed=5, executor="serial", out=out, chunk_size=1, progress=False)
+    assert not df["success"].any()  # the cached (edited) rows were used
+    messages = [str(w.message) for w in seen if issubclass(w.category, RolloutTableWarning)]
+    assert not [m for m in messages if ".chunks" in m], messages
+    assert any("task_completion = 1" in m for m in messages), messages  # the table itself still warns
+
+
 def test_failed_rollout_is_recorded_not_fatal():
     df = run_campaign(["mug_on_coaster"], {"bad": "sim_test_policies:exploding_factory", "expert": "expert"},
                       ["nominal"], trials=2, seed=0, executor="serial", progress=False)
