@@ -21,7 +21,9 @@ with probability 2p(1-p) <= 1/2, which is all the calibration uses. Two things t
 Both p-values are computed with scipy.special alone (the binomial tail is ``bdtrc``; the
 hypergeometric lower tail sums the pmf from ``gammaln`` over the support, `_hypergeom_cdf`), equal
 to scipy.stats' ``fisher_exact`` and ``binomtest`` (tested): importing scipy.stats would cost
-`lbmstats status`, which runs this check on every call, most of its start-up.
+`lbmstats status`, which runs this check on every call, most of its start-up. With ``exact=True``
+they are exact rationals in pure Python instead (lbmstats.exact_tails), for the session's status
+table, which prints only the verdict and would otherwise pay for importing scipy.special.
 
 Multiplicity: the diagnostic family is one group (its m = k(k-1)/2 pairs, two tests each); the 2m
 p-values are Holm-adjusted at ``LEVEL`` (0.05 family-wise per group, whatever the comparison's
@@ -149,7 +151,7 @@ def pair_dependence(xa: Any, xb: Any) -> PairDependence:
     return pair_dependences([(xa, xb)])[0]
 
 
-def pair_dependences(pairs: Sequence[tuple[Any, Any]]) -> list[PairDependence]:
+def pair_dependences(pairs: Sequence[tuple[Any, Any]], exact: bool = False) -> list[PairDependence]:
     """`pair_dependence` of several pairs (the tables in one array pass).
 
     Parameters
@@ -157,6 +159,10 @@ def pair_dependences(pairs: Sequence[tuple[Any, Any]]) -> list[PairDependence]:
     pairs : sequence of (xa, xb)
         For each pair of policies, the 1-d boolean outcome arrays of A and B over its paired
         rollouts (as in :func:`pair_dependence`).
+    exact : bool, default False
+        Compute both p-values as exact rationals in pure Python (lbmstats.exact_tails) instead of
+        with scipy.special: the same tests, equal to ~1e-12 relative, without importing scipy
+        (the session status table's start-up).
 
     Returns
     -------
@@ -169,8 +175,6 @@ def pair_dependences(pairs: Sequence[tuple[Any, Any]]) -> list[PairDependence]:
     ValueError
         Some `xa` and `xb` are not 1-d arrays of equal length.
     """
-    from scipy import special
-
     if not pairs:
         return []
     t = np.zeros((len(pairs), 4), dtype=np.int64)
@@ -186,13 +190,21 @@ def pair_dependences(pairs: Sequence[tuple[Any, Any]]) -> list[PairDependence]:
     d = n10 + n01
     with np.errstate(invalid="ignore", divide="ignore"):
         expected = np.where(n > 0, (sa * (n - sb) + sb * (n - sa)) / np.maximum(n, 1), 0.0)
-    # binomtest(d, n, 1/2, "greater"): P(Bin(n, 1/2) >= d) = bdtrc(d - 1, n, 1/2) (1 at d = 0)
-    p_half = np.where(n > 0, special.bdtrc(d - 1, np.maximum(n, 1), 0.5), 1.0)
+    if exact:
+        from lbmstats.exact_tails import binom_sf_half, hypergeom_cdf
+
+        p_half = np.array([binom_sf_half(int(di), int(ni)) if ni > 0 else 1.0 for di, ni in zip(d, n)])
+    else:
+        from scipy import special
+
+        # binomtest(d, n, 1/2, "greater"): P(Bin(n, 1/2) >= d) = bdtrc(d - 1, n, 1/2) (1 at d = 0)
+        p_half = np.where(n > 0, special.bdtrc(d - 1, np.maximum(n, 1), 0.5), 1.0)
+        hypergeom_cdf = _hypergeom_cdf
     out = []
     for i in range(len(pairs)):
         ni = int(n[i])
         # Fisher one-sided "less": P(X <= n11), X ~ hypergeom(total n, row total sa, column total sb)
-        p_neg = _hypergeom_cdf(int(n11[i]), ni, int(sa[i]), int(sb[i])) if ni > 0 else 1.0
+        p_neg = hypergeom_cdf(int(n11[i]), ni, int(sa[i]), int(sb[i])) if ni > 0 else 1.0
         out.append(PairDependence(ni, int(n11[i]), int(n10[i]), int(n01[i]), int(n00[i]), float(expected[i]),
                                   min(1.0, p_neg), min(1.0, float(p_half[i]))))
     return out

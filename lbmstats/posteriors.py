@@ -31,7 +31,6 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
-from scipy import special  # scipy.stats / scipy.optimize are imported where used (CLI start-up)
 
 from lbmstats.validation import as_int, as_level
 from lbmstats.vocabulary import DEFAULT_TC_PRIOR, INTERVAL_KINDS, Interval, IntervalKind, TcPriorName
@@ -207,6 +206,8 @@ class BetaPosterior:
             The posterior probability that the success rate is at most x; a float for a scalar
             x, an array of x's shape otherwise.
         """
+        from scipy import special  # scipy is imported where used (the session CLI's start-up)
+
         out = special.betainc(self.a, self.b, np.clip(x, 0.0, 1.0))
         return float(out) if np.ndim(out) == 0 else out
 
@@ -224,11 +225,15 @@ class BetaPosterior:
             The success rate below which the posterior puts mass q; a float for a scalar q, an
             array of q's shape otherwise.
         """
+        from scipy import special
+
         out = special.betaincinv(self.a, self.b, q)
         return float(out) if np.ndim(out) == 0 else out
 
     def _logpdf_unnormalised(self, x: float) -> float:
         # (a-1) log x + (b-1) log(1-x); -inf at an end where the density vanishes
+        from scipy import special
+
         return float(special.xlogy(self.a - 1.0, x) + special.xlog1py(self.b - 1.0, -x))
 
     def rvs(self, size: int, seed: int) -> np.ndarray:

@@ -22,12 +22,30 @@ if TYPE_CHECKING:  # rich is imported where a table is drawn (`record` prints on
     from lbmstats.vocabulary import Correction, Null
 
 LEVEL = 0.95  # credible level of the per-code posterior intervals shown
+# How far from a printed rounding boundary (or the dependence check's level) the tables trust the
+# pure-Python numbers of lbmstats.exact_tails, which agree with scipy's to ~1e-12; nearer, they
+# recompute with scipy, so that what a table prints is exactly what scipy's numbers give.
+_MARGIN = 1e-9
 
 
-def _posterior(successes: int, n: int) -> tuple[float, tuple[float, float]]:
+def _posterior(successes: int, n: int, digits: int | None = None) -> tuple[float, tuple[float, float]]:
+    """Posterior mean and equal-tailed LEVEL interval of one code's success rate (uniform prior).
+
+    digits: a table prints the values with this many decimals; its quantiles then come from
+    lbmstats.exact_tails (importing scipy would cost each `status` call most of its start-up),
+    unless one lies within _MARGIN of a rounding boundary. The JSON view (digits None) is scipy's.
+    """
     from lbmstats.posteriors import BetaPosterior
 
     post = BetaPosterior(successes, n)
+    if digits is not None and post.a.is_integer() and post.b.is_integer():
+        from lbmstats.exact_tails import beta_ppf
+
+        scale = 10.0 ** digits
+        qs = ((1.0 - LEVEL) / 2.0, (1.0 + LEVEL) / 2.0)  # as BetaPosterior.interval
+        lo, hi = (beta_ppf(int(post.a), int(post.b), q) for q in qs)
+        if all(abs((v * scale) % 1.0 - 0.5) > _MARGIN * scale for v in (lo, hi)):
+            return float(post.mean), (lo, hi)
     lo, hi = post.interval(LEVEL)
     return float(post.mean), (float(lo), float(hi))
 
@@ -136,7 +154,7 @@ def codes_table(state: SessionState, letters: dict[str, str] | None = None) -> T
     for col in cols:
         t.add_column(col)
     for s in state.summaries:
-        mean, (lo, hi) = _posterior(s.successes, s.n)
+        mean, (lo, hi) = _posterior(s.successes, s.n, digits=3)
         row = [s.code, str(s.n), str(s.successes), f"{mean:.3f}", f"[{lo:.3f}, {hi:.3f}]"]
         if state.plan.milestones:
             row.append("-" if s.task_completion is None else f"{s.task_completion:.3f}")
@@ -162,10 +180,12 @@ def stop_lines(state: SessionState) -> list[str]:
     return []
 
 
-def dependence(state: SessionState) -> tuple[dict[tuple[str, str], PairDependence], GroupDependence]:
+def dependence(state: SessionState, exact: bool = False) -> tuple[dict[tuple[str, str], PairDependence],
+                                                                   GroupDependence]:
     """The dependence diagnostic (lbmstats.dependence) of every pair of codes on the counted bundles.
 
     Returns (per-pair checks {(a, b): PairDependence}, GroupDependence); blind: codes only.
+    exact: p-values of lbmstats.exact_tails (pair_dependences(exact=True); no scipy import).
     """
     from lbmstats.dependence import group_dependence, pair_dependences
 
@@ -176,12 +196,16 @@ def dependence(state: SessionState) -> tuple[dict[tuple[str, str], PairDependenc
         if b <= state.counted:
             x[b - 1, col[c]] = bool(e.success)
     keys = [(p.a, p.b) for p in state.pairs]
-    checks = dict(zip(keys, pair_dependences([(x[:, col[a]], x[:, col[b]]) for a, b in keys])))
+    checks = dict(zip(keys, pair_dependences([(x[:, col[a]], x[:, col[b]]) for a, b in keys], exact=exact)))
     return checks, group_dependence(checks, decided={(p.a, p.b) for p in state.pairs if p.decided})
 
 
 def dependence_line(state: SessionState) -> str:
-    checks, group = dependence(state)
+    # the line gives the verdict and counts, no p-value: exact_tails' p-values decide it, or scipy's
+    # where a Holm-adjusted p-value lies within _MARGIN of the level
+    checks, group = dependence(state, exact=True)
+    if any(abs(p - group.level) <= _MARGIN * group.level for ps in group.p_adjusted.values() for p in ps):
+        checks, group = dependence(state)
     msg = group.message()
     if msg is None:
         return (f"dependence check: no pair contradicts the {assumptions(state.plan)['null']} null "
