@@ -1,7 +1,7 @@
 """Start-up of the `lbmstats` CLI: a whole process per call, as an operator's tablet script pays it.
 
-Times (median of --runs fresh processes) `lbmstats --version`, `lbmstats status S` and
-`lbmstats record S ...` on a throwaway two-policy session in a temporary folder, against a bare
+Times (median of --runs fresh processes) `lbmstats --version`, `lbmstats status S` (the table;
+also with --format json, whose numbers stay scipy's) and `lbmstats record S ...` on a throwaway two-policy session in a temporary folder, against a bare
 `python -c pass`, and prints for each the wall-clock and CPU (user + sys) milliseconds, their
 ratio to the bare interpreter, and the heavy modules the command imported. On a loaded machine
 the wall clock mostly measures the queue for a core; the CPU time and the ratios travel better.
@@ -15,7 +15,13 @@ the session is planned with enough bundles for every run. The commands run as
 `python -m lbmstats.cli ...` with the interpreter running this script (the console script
 `lbmstats` does the same import, `lbmstats.cli:main`).
 
-Run: .venv/bin/python benchmarks/bench_startup.py [--runs 15]
+A second table prices the libraries these commands still import, each alone in a fresh
+`python -c "import ..."` (same runs, interleaved with the bare interpreter): numpy (the session
+state), typer, typer's parameter conversion through pydantic (typer >= 0.29 converts every
+non-flag parameter with a pydantic TypeAdapter), rich (the tables), and scipy.special, which the
+status table no longer imports (lbmstats/exact_tails.py) but --format json still does.
+
+Run: .venv/bin/python benchmarks/bench_startup.py [--runs 15] [--no-libraries]
 """
 
 from __future__ import annotations
@@ -33,6 +39,15 @@ from pathlib import Path
 
 HEAVY = ("pandas", "pyarrow", "scipy", "scipy.stats", "scipy.special", "statsmodels", "numba", "altair",
          "vl_convert", "matplotlib", "yaml", "numpy", "rich", "pydantic")
+
+# what the commands' remaining start-up is made of: each library alone, as a fresh process
+LIBRARIES = (
+    ("import numpy", "import numpy"),
+    ("import typer", "import typer"),
+    ("import pydantic + TypeAdapter", "import pydantic; pydantic.TypeAdapter(int).validate_python('1')"),
+    ("import rich.table", "import rich.console, rich.table"),
+    ("import scipy.special", "import scipy.special"),
+)
 
 # prints the heavy modules a command imported (run in a separate process, not timed)
 _PROBE = """
@@ -83,6 +98,7 @@ def _heavy(argv: list[str], env: dict[str, str], cwd: str) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=15, help="fresh processes per command (median)")
+    ap.add_argument("--no-libraries", action="store_true", help="skip the table of library import costs")
     ap.add_argument("--no-bytecode-cache", action="store_true",
                     help="keep PYTHONDONTWRITEBYTECODE for the children (if set)")
     args = ap.parse_args()
@@ -100,6 +116,7 @@ def main() -> None:
             ("python -c pass", None),
             ("lbmstats --version", ["--version"]),
             ("lbmstats status S", ["status", session]),
+            ("lbmstats status S --json", ["status", session, "--format", "json"]),
             ("lbmstats record S ...", ["record", session]),  # bundle/code appended per run
         ]
         walls: dict[str, list[float]] = {name: [] for name, _ in cases}
@@ -123,6 +140,7 @@ def main() -> None:
         b, c = next(slots)
         heavy = {"lbmstats --version": _heavy(["--version"], env, tmp),
                  "lbmstats status S": _heavy(["status", session], env, tmp),
+                 "lbmstats status S --json": _heavy(["status", session, "--format", "json"], env, tmp),
                  "lbmstats record S ...": _heavy(["record", session, "--bundle", str(b), "--code", c,
                                                   "--success", "yes"], env, tmp)}
     base_w = statistics.median(walls["python -c pass"])
@@ -131,11 +149,31 @@ def main() -> None:
     cache = "off" if args.no_bytecode_cache and os.environ.get("PYTHONDONTWRITEBYTECODE") else "on"
     print(f"CLI start-up, median of {args.runs} processes each ({os.cpu_count()} cores, load average {load:.1f}; "
           f"python {sys.version.split()[0]}; bytecode cache {cache})")
-    print(f"{'command':24s} {'wall ms':>8s} {'x bare':>7s} {'cpu ms':>8s} {'x bare':>7s}  heavy modules imported")
+    print(f"{'command':26s} {'wall ms':>8s} {'x bare':>7s} {'cpu ms':>8s} {'x bare':>7s}  heavy modules imported")
     for name, _ in cases:
         w, c_ = statistics.median(walls[name]), statistics.median(cpus[name])
-        print(f"{name:24s} {w * 1e3:8.0f} {w / base_w:7.1f} {c_ * 1e3:8.0f} {c_ / base_c:7.1f}  "
+        print(f"{name:26s} {w * 1e3:8.0f} {w / base_w:7.1f} {c_ * 1e3:8.0f} {c_ / base_c:7.1f}  "
               f"{heavy.get(name, '-') or 'none'}")
+    if not args.no_libraries:
+        _libraries(args.runs, env)
+
+
+def _libraries(runs: int, env: dict[str, str]) -> None:
+    """CPU ms of each library's import alone, minus a bare interpreter's (the medians' difference)."""
+    cases = [("python -c pass", "pass"), *LIBRARIES]
+    cpus: dict[str, list[float]] = {name: [] for name, _ in cases}
+    with tempfile.TemporaryDirectory() as tmp:
+        for run in range(runs + 1):
+            for name, code in cases:
+                _w, c_, rc = _time([sys.executable, "-c", code], env, tmp)
+                if rc != 0:
+                    raise SystemExit(f"{name}: exit code {rc}")
+                if run:
+                    cpus[name].append(c_)
+    base = statistics.median(cpus["python -c pass"])
+    print(f"\nlibraries alone, median of {runs} processes each: CPU ms above a bare interpreter ({base * 1e3:.0f} ms)")
+    for name, _ in LIBRARIES:
+        print(f"{name:32s} {(statistics.median(cpus[name]) - base) * 1e3:6.0f}")
 
 
 if __name__ == "__main__":
