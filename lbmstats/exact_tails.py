@@ -24,7 +24,21 @@ _TINY = 1e-17  # relative size of the neglected rest of a tail sum
 
 
 def binom_sf_half(d: int, n: int) -> float:
-    """P(X >= d) for X ~ Binomial(n, 1/2), exact (scipy.stats.binom.sf(d - 1, n, 0.5)); 1 for d <= 0."""
+    """P(X >= d) for X ~ Binomial(n, 1/2): the one-sided exact binomial test of a rate above 1/2.
+
+    Parameters
+    ----------
+    d : int
+        The observed count (e.g. discordant pairs).
+    n : int
+        The number of trials, >= 0.
+
+    Returns
+    -------
+    float
+        sum_{k >= d} C(n, k) / 2^n as an exact rational rounded once to a float (equal to
+        scipy.stats.binom.sf(d - 1, n, 0.5)); 1 for d <= 0, 0 for d > n.
+    """
     if d <= 0:
         return 1.0
     if d > n:
@@ -37,9 +51,25 @@ def binom_sf_half(d: int, n: int) -> float:
 
 
 def hypergeom_cdf(k: int, n: int, sa: int, sb: int) -> float:
-    """P(X <= k) for X ~ Hypergeometric(population n, sa marked, sb drawn), exact
-    (scipy.stats.hypergeom.cdf(k, n, sa, sb)): the sum of C(sa, x) C(n - sa, sb - x) over the
-    support up to k, over C(n, sb)."""
+    """P(X <= k) for X ~ Hypergeometric(population n, sa marked, sb drawn): Fisher's one-sided test.
+
+    With a 2x2 table of n pairs, row total sa, column total sb and k pairs in the (1, 1) cell this
+    is the exact p-value of Fisher's test for an odds ratio below 1.
+
+    Parameters
+    ----------
+    k : int
+        The observed count in the (1, 1) cell.
+    n, sa, sb : int
+        Population size, marked items, items drawn (0 <= sa, sb <= n).
+
+    Returns
+    -------
+    float
+        sum_{x <= k} C(sa, x) C(n - sa, sb - x) / C(n, sb) as an exact rational rounded once to a
+        float (equal to scipy.stats.hypergeom.cdf(k, n, sa, sb)); 0 below the support, 1 at or
+        above its top.
+    """
     lo, hi = max(0, sa + sb - n), min(sa, sb)
     if k < lo:
         return 0.0
@@ -88,8 +118,28 @@ def _binom_tails(m: int, a: int, x: float) -> tuple[float, float]:
 def beta_ppf(a: int, b: int, q: float) -> float:
     """The q-quantile of Beta(a, b) for whole numbers a, b >= 1 (scipy.stats.beta.ppf(q, a, b)).
 
-    Accurate to about 1e-13 absolute (tests/test_exact_tails.py checks 1e-10 against scipy on a
-    grid up to a + b ~ 10 000 and q in [0.001, 0.999])."""
+    With a uniform prior, s successes in n rollouts give the posterior Beta(s + 1, n - s + 1), and
+    its equal-tailed 95 % credible interval is (beta_ppf(a, b, 0.025), beta_ppf(a, b, 0.975)).
+
+    Parameters
+    ----------
+    a, b : int
+        The Beta parameters, whole numbers >= 1.
+    q : float
+        The posterior probability below the quantile.
+
+    Returns
+    -------
+    float
+        x with I_x(a, b) = q, accurate to about 1e-13 absolute (tests/test_exact_tails.py checks
+        1e-10 against scipy on a grid up to a + b ~ 10 000 and q in [0.001, 0.999]); 0 or 1 at
+        q = 0 or 1, NaN for q outside [0, 1].
+
+    Raises
+    ------
+    ValueError
+        If a or b is not a whole number >= 1.
+    """
     if not (isinstance(a, int) and isinstance(b, int) and a >= 1 and b >= 1):
         raise ValueError(f"beta_ppf needs whole numbers a, b >= 1, got {a!r}, {b!r}")
     if not 0.0 <= q <= 1.0:

@@ -26,6 +26,7 @@ MODULES: tuple[str, ...] = (
     "lbmstats.lai",
     "lbmstats.sequential_family",
     "lbmstats.dependence",
+    "lbmstats.exact_tails",
     "lbmstats.compare",
     "lbmstats.schema",
     "lbmstats.results",
