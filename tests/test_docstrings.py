@@ -1,9 +1,19 @@
-"""Public functions and methods of the statistics core carry numpydoc Parameters/Returns sections.
+"""Public functions and methods carry numpydoc Parameters/Returns sections.
 
 Issue 11: every public function or method (name not starting with ``_``) defined in a module of
-`MODULES` that takes an argument besides self/cls has a ``Parameters`` section, and one whose
-return annotation is not None has a ``Returns`` section. Properties and objects imported from
-elsewhere are not checked here. Extend `MODULES` to bring more modules under the rule.
+`MODULES` that takes an argument besides self/cls has a ``Parameters`` section naming each
+argument, and one whose return annotation is not None has a ``Returns`` section. Properties and
+objects imported from elsewhere are not checked here. Extend `MODULES` to bring more modules under
+the rule.
+
+Typer commands are exempt: their documentation is the ``--help`` text of their options (the
+``help=`` of each typer.Option/Argument), which the CLI tests read; a numpydoc copy of it in the
+function's docstring would only drift (typer also prints the docstring as the command's help, so
+it stays a short summary). A command is recognised by being registered on a typer app of its
+module, or by the module's ``register(app)``.
+
+The modules of lbmstats_sim and lbmstats_policy import mujoco and torch: without them their cases
+skip with the reason, as tests/sim and tests/policy are not collected (tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -32,14 +42,47 @@ MODULES: tuple[str, ...] = (
     "lbmstats.against",
     "lbmstats.plots",
     "lbmstats.atomic",
+    "lbmstats.io",
+    "lbmstats.io._common",
+    "lbmstats.io.cli",
+    "lbmstats.io.dryad",
+    "lbmstats.io.fieldtrial",
+    "lbmstats.io.lbm_eval",
+    "lbmstats.io.lerobot",
+    "lbmstats.io.table",
 )  # lbmstats._lai_dp is documented too, but its one function is numba-compiled (not a Python function)
+
+
+# the optional dependencies (pyproject's sim and policy extras) whose absence skips a module's cases
+OPTIONAL = ("mujoco", "gymnasium", "torch", "safetensors")
+
+
+def _typer_commands(module: Any) -> set[Any]:
+    """The callbacks of the typer commands and callbacks registered by the module."""
+    import typer
+
+    apps = [obj for obj in vars(module).values() if isinstance(obj, typer.Typer)]
+    register = vars(module).get("register")
+    if inspect.isfunction(register) and register.__module__ == module.__name__:
+        app = typer.Typer()
+        register(app)
+        apps.append(app)
+    found: set[Any] = set()
+    while apps:
+        app = apps.pop()
+        found.update(c.callback for c in app.registered_commands)
+        if app.registered_callback is not None:
+            found.add(app.registered_callback.callback)
+        apps.extend(g.typer_instance for g in app.registered_groups if g.typer_instance is not None)
+    return found
 
 
 def _public_callables(module_name: str) -> Iterator[tuple[str, Callable[..., Any]]]:
     """(qualified name, function) for each public function and method defined in the module."""
     module = importlib.import_module(module_name)
+    commands = _typer_commands(module)
     for name, obj in vars(module).items():
-        if name.startswith("_") or getattr(obj, "__module__", None) != module_name:
+        if name.startswith("_") or getattr(obj, "__module__", None) != module_name or obj in commands:
             continue
         if inspect.isfunction(obj):
             yield f"{module_name}.{name}", obj
@@ -53,17 +96,46 @@ def _public_callables(module_name: str) -> Iterator[tuple[str, Callable[..., Any
                     yield f"{module_name}.{name}.{attr}", member
 
 
+def _missing_optional(module_name: str) -> str | None:
+    """The reason to skip the module's cases (an optional dependency it imports is missing), or None."""
+    try:
+        importlib.import_module(module_name)
+    except ModuleNotFoundError as e:
+        if e.name is not None and e.name.split(".")[0] in OPTIONAL:
+            return f"{module_name} needs {e.name}, not installed"
+        raise
+    return None
+
+
 def _cases() -> list[Any]:
-    return [pytest.param(fn, id=qual) for mod in MODULES for qual, fn in _public_callables(mod)]
+    cases = []
+    for mod in MODULES:
+        reason = _missing_optional(mod)
+        if reason is not None:
+            cases.append(pytest.param(None, id=mod, marks=pytest.mark.skip(reason=reason)))
+        else:
+            cases.extend(pytest.param(fn, id=qual) for qual, fn in _public_callables(mod))
+    return cases
 
 
 def _has_section(doc: str, title: str) -> bool:
     return re.search(rf"^\s*{title}\n\s*-{{{len(title)}}}\s*$", doc, re.MULTILINE) is not None
 
 
-def test_the_modules_have_public_callables() -> None:
-    for mod in MODULES:
-        assert list(_public_callables(mod)), f"{mod}: no public function or method found"
+@pytest.mark.parametrize("mod", MODULES)
+def test_the_modules_have_public_callables(mod: str) -> None:
+    reason = _missing_optional(mod)
+    if reason is not None:
+        pytest.skip(reason)
+    assert list(_public_callables(mod)), f"{mod}: no public function or method found"
+
+
+def test_typer_commands_are_recognised() -> None:
+    import lbmstats.io.cli as io_cli
+
+    commands = _typer_commands(io_cli)
+    assert io_cli.dryad in commands and io_cli.table in commands
+    assert io_cli.register not in commands and io_cli._run not in commands
 
 
 @pytest.mark.parametrize("fn", _cases())

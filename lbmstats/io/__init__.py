@@ -24,6 +24,17 @@ def sniff(path: str | os.PathLike[str]) -> str | None:
     """The importer a file looks like it needs (dryad, lerobot, lbm_eval, fieldtrial), or None.
 
     Reads only the first line of a CSV, or the top-level keys of a JSON file; never raises.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to look at (.csv or .json; any other suffix gives None).
+
+    Returns
+    -------
+    str or None
+        The name of the `lbmstats import` format, or None when no format matches or the file
+        cannot be read (JSON files over 512 MiB are not read).
     """
     p = Path(path)
     suffix = p.suffix.lower()

@@ -45,7 +45,23 @@ class ImportResult:
 
 
 def load_json(path: str | os.PathLike[str]) -> Any:
-    """The parsed JSON of a file; RecordError (no such file, not UTF-8, not JSON) otherwise."""
+    """The parsed JSON of a file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A JSON file (UTF-8; a byte-order mark is skipped).
+
+    Returns
+    -------
+    Any
+        The decoded top-level value.
+
+    Raises
+    ------
+    RecordError
+        No such file, empty, not UTF-8, or not JSON (with line and column).
+    """
     source = str(path)
     p = Path(path)
     if not p.is_file():
@@ -67,6 +83,23 @@ def policy_labels(paths: Sequence[Path], policies: Sequence[str] | None) -> list
 
     Evaluation tools write one output folder per run (LeRobot's ``outputs/eval/.../<job>``,
     lbm_eval's ``--output_dir``), so the folder names the policy unless the user says otherwise.
+
+    Parameters
+    ----------
+    paths : sequence of Path
+        The input files, in command-line order.
+    policies : sequence of str or None
+        The --policy labels, one per file, or None/empty for the folder names.
+
+    Returns
+    -------
+    list of str
+        The policy label of each file (stripped), in file order.
+
+    Raises
+    ------
+    UserError
+        The number of labels differs from the number of files, or a label is empty.
     """
     if policies:
         if len(policies) != len(paths):
@@ -81,17 +114,67 @@ def policy_labels(paths: Sequence[Path], policies: Sequence[str] | None) -> list
 
 
 def is_int(x: Any) -> bool:
+    """Whether `x` is a JSON integer (an int that is not a bool).
+
+    Parameters
+    ----------
+    x : Any
+        A decoded JSON value.
+
+    Returns
+    -------
+    bool
+        True for int values other than True/False.
+    """
     return isinstance(x, int) and not isinstance(x, bool)
 
 
 def is_number(x: Any) -> bool:
+    """Whether `x` is a finite JSON number (int or float, not a bool, not NaN or infinite).
+
+    Parameters
+    ----------
+    x : Any
+        A decoded JSON value.
+
+    Returns
+    -------
+    bool
+        True for finite int or float values other than True/False.
+    """
     return (isinstance(x, (int, float)) and not isinstance(x, bool)
             and math.isfinite(float(x)))
 
 
 def require(obj: dict[str, Any], key: str, check: Callable[[Any], bool], what: str, source: str,
             record: str) -> Any:
-    """obj[key], which must pass `check`; a located RecordError naming the field otherwise."""
+    """obj[key], which must pass `check`; a located RecordError naming the field otherwise.
+
+    Parameters
+    ----------
+    obj : dict
+        A JSON object (one record of the file).
+    key : str
+        The field to read.
+    check : callable
+        Predicate the value must satisfy.
+    what : str
+        What the value should be, for the error message ("a non-negative integer").
+    source : str
+        The file, for the error message.
+    record : str
+        The record's location in the file (``evaluations[3]``), for the error message.
+
+    Returns
+    -------
+    Any
+        The value of the field.
+
+    Raises
+    ------
+    RecordError
+        The field is missing or its value fails `check`.
+    """
     if key not in obj:
         raise RecordError(source, "missing", record, key)
     value = obj[key]
@@ -109,8 +192,22 @@ def _short(x: Any, limit: int = 40) -> str:
 def open_csv(path: str | os.PathLike[str]) -> Iterator[TextIOWrapper]:
     """A CSV export opened as text (UTF-8, a byte-order mark skipped, newlines left to csv).
 
-    A missing file, bytes that are not UTF-8 and malformed CSV (csv.Error, from a reader with
-    strict=True) are each one RolloutTableError line naming the file, raised by the `with`."""
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The CSV file.
+
+    Returns
+    -------
+    Iterator of TextIOWrapper
+        A context manager yielding the open file.
+
+    Raises
+    ------
+    RolloutTableError
+        A missing file, bytes that are not UTF-8 and malformed CSV (csv.Error, from a reader with
+        strict=True) are each one line naming the file, raised by the `with`.
+    """
     source = str(path)
     p = Path(path)
     if not p.is_file():

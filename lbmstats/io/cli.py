@@ -217,5 +217,11 @@ def table(
 
 
 def register(app: typer.Typer) -> None:
-    """Add the `import` sub-app (one command per format) to the main CLI."""
+    """Add the `import` sub-app (one command per format) to the main CLI.
+
+    Parameters
+    ----------
+    app : typer.Typer
+        The `lbmstats` app (lbmstats/cli.py).
+    """
     app.add_typer(import_app, name="import")

@@ -135,7 +135,24 @@ class PanelInfo:
 
 
 def parse_panel(name: str) -> PanelInfo:
-    """Decode a panel name; ValueError (one line) if it does not follow the convention."""
+    """Decode a Dryad panel name (``Fig<N><panel>[_<Architecture>]_<HW|Sim>_<Seen|Unseen>_<Condition>[_Variant]``).
+
+    Parameters
+    ----------
+    name : str
+        The panel name of the CSV's Panel column.
+
+    Returns
+    -------
+    PanelInfo
+        Figure, domain, seen/unseen task set, condition, data variants and architecture (None
+        when the name has no architecture token).
+
+    Raises
+    ------
+    ValueError
+        One line, if the name does not follow the convention or has an unknown token.
+    """
     m = _PANEL_RE.match(name)
     if m is None:
         raise ValueError(f"panel '{name}' does not follow Fig<N><panel>[_<Architecture>]_<HW|Sim>"
@@ -403,12 +420,26 @@ def _pooled_only_panels(recs: list[_Record]) -> set[tuple[str, float | None]]:
 def read_dryad(path: str | os.PathLike[str]) -> pd.DataFrame:
     """The rollouts of one Dryad CSV (schemas A-D) as a rollout table, one row per rollout.
 
-    Columns: policy, task, trial, success, condition, domain, seen, panel, status ("ok"), plus
-    data_fraction (schemas B, D), task_completion, n_milestones (schemas C, D), architecture (when
-    a panel name has an architecture token, FigS14-S16) and variant (a data variant such as
-    ``Filtered``, FigS32).  Aggregate rows
-    of panels that also have per-task rows are left out (they are pooled copies; see the module
-    docstring); pooled-only panels are kept as one task.  Raises RolloutTableError on bad input.
+    Aggregate rows of panels that also have per-task rows are left out (they are pooled copies;
+    see the module docstring); pooled-only panels are kept as one task.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A CSV of the paper's Dryad deposit.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns: policy, task, trial, success, condition, domain, seen, panel, status ("ok"), plus
+        data_fraction (schemas B, D), task_completion, n_milestones (schemas C, D), architecture
+        (when a panel name has an architecture token, FigS14-S16) and variant (a data variant such
+        as ``Filtered``, FigS32).
+
+    Raises
+    ------
+    RolloutTableError
+        On bad input (one line naming the file and where in it).
     """
     recs = _load(path)
     pooled_only = _pooled_only_panels(recs)
@@ -449,11 +480,25 @@ def read_dryad(path: str | os.PathLike[str]) -> pd.DataFrame:
 def published_letters(path: str | os.PathLike[str]) -> pd.DataFrame:
     """The CLD letters printed in the paper, one row per published (panel, [fraction,] task, method).
 
-    Columns: panel, task, method, letters, n (published rollouts), metric ("success" for schemas
-    A/B, "task_completion" for C/D), is_aggregate (Task starts with "Aggregate"), pooled_only
-    (the panel publishes only pooled arrays, so the row is data, not a copy), mean (published
-    success rate or average task completion), domain, condition, seen, data_fraction (NaN for
-    schemas A/C), line (CSV line number), and architecture / variant as in `read_dryad`.
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A CSV of the paper's Dryad deposit.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns: panel, task, method, letters, n (published rollouts), metric ("success" for
+        schemas A/B, "task_completion" for C/D), is_aggregate (Task starts with "Aggregate"),
+        pooled_only (the panel publishes only pooled arrays, so the row is data, not a copy), mean
+        (published success rate or average task completion), domain, condition, seen,
+        data_fraction (NaN for schemas A/C), line (CSV line number), and architecture / variant as
+        in `read_dryad`.
+
+    Raises
+    ------
+    RolloutTableError
+        On bad input, as `read_dryad`.
     """
     recs = _load(path)
     pooled_only = _pooled_only_panels(recs)
@@ -473,10 +518,19 @@ def published_letters(path: str | os.PathLike[str]) -> pd.DataFrame:
 
 
 def grouping(df: pd.DataFrame) -> list[str]:
-    """The outer grouping under which every published group of `df` (from `read_dryad`) is one group.
+    """The outer grouping under which every published group of `df` is one group.
 
-    domain, condition, then architecture, variant and data_fraction where the table has them;
-    `panel` is added only if rows of two panels would otherwise share (group, policy, task, trial).
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        A table from `read_dryad`.
+
+    Returns
+    -------
+    list of str
+        domain, condition, then architecture, variant and data_fraction where the table has them;
+        `panel` is added only if rows of two panels would otherwise share (group, policy, task,
+        trial).
     """
     keys = ["domain", "condition"] + [c for c in ("architecture", "variant", "data_fraction")
                                       if c in df.columns]
@@ -486,7 +540,19 @@ def grouping(df: pd.DataFrame) -> list[str]:
 
 
 def looks_like_dryad(path: str | os.PathLike[str]) -> bool:
-    """Whether the file's first line is the header of a Dryad schema (A-E); never raises."""
+    """Whether the file's first line is the header of a Dryad schema (A-E); never raises.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to look at.
+
+    Returns
+    -------
+    bool
+        True if the header is exactly one of the deposit's schemas; False otherwise or if the file
+        cannot be read.
+    """
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
             header = tuple(h.strip() for h in next(csv.reader(f)))

@@ -40,7 +40,22 @@ _RENAME = {"condition": "start_condition", "arm": "policy", "operator": "evaluat
 def read_fieldtrial(path: str | os.PathLike[str], task: str = "task") -> ImportResult:
     """One fieldtrial CSV export as a rollout table (one row per trial attempt).
 
-    Raises RolloutTableError, one line naming file, row (CSV line) and column.
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A fieldtrial export (the columns of fieldtrial's EXPORT_FIELDS).
+    task : str
+        The task name of every row (a fieldtrial study evaluates one task).
+
+    Returns
+    -------
+    ImportResult
+        The rollout table and the notes to print about it.
+
+    Raises
+    ------
+    RolloutTableError
+        One line naming file, row (CSV line) and column.
     """
     source = str(path)
     with open_csv(path) as f:
@@ -132,7 +147,25 @@ def read_fieldtrial(path: str | os.PathLike[str], task: str = "task") -> ImportR
 
 
 def read_fieldtrial_files(paths: Sequence[Path], task: str = "task") -> ImportResult:
-    """Several exports as one table; each file's task is `task` (one study per task)."""
+    """Several fieldtrial exports as one rollout table.
+
+    Parameters
+    ----------
+    paths : sequence of Path
+        The exports.
+    task : str
+        The task name of every file's rows (one study per task).
+
+    Returns
+    -------
+    ImportResult
+        The concatenated table and all files' notes.
+
+    Raises
+    ------
+    RolloutTableError
+        As `read_fieldtrial`, for the first bad file.
+    """
     parts = [read_fieldtrial(p, task=task) for p in paths]
     df = pd.concat([r.df for r in parts], ignore_index=True)
     return ImportResult(df, notes=[n for r in parts for n in r.notes])

@@ -35,10 +35,25 @@ _KNOWN_TOP = {"num_processes", "elapsed_time", "num_requested_evaluations", "num
 
 
 def read_lbm_eval(path: str | os.PathLike[str], policy: str) -> ImportResult:
-    """One lbm_eval results file as a rollout table (policy = `policy`, one row per evaluation).
+    """One lbm_eval results file as a rollout table (one row per finished evaluation).
 
-    Raises RecordError, one line naming file, record and field, on any deviation from the layout
-    or when no evaluation has finished.
+    Parameters
+    ----------
+    path : str or os.PathLike
+        An lbm_eval results JSON (the unversioned layout of lbm_eval 1.x).
+    policy : str
+        The policy label of every row.
+
+    Returns
+    -------
+    ImportResult
+        The rollout table and notes (for example, pending evaluations left out).
+
+    Raises
+    ------
+    RecordError
+        One line naming file, record and field, on any deviation from the layout or when no
+        evaluation has finished.
     """
     source = str(path)
     data = load_json(path)
@@ -112,7 +127,25 @@ def _check_count(source: str, data: dict[str, Any], key: str, value: int) -> Non
 
 
 def read_lbm_eval_files(paths: Sequence[Path], policies: Sequence[str] | None = None) -> ImportResult:
-    """Several results files (one per policy, or several runs of one) as one rollout table."""
+    """Several results files (one per policy, or several runs of one) as one rollout table.
+
+    Parameters
+    ----------
+    paths : sequence of Path
+        The results files.
+    policies : sequence of str or None
+        The policy label of each file, in file order; default: each file's folder name.
+
+    Returns
+    -------
+    ImportResult
+        The concatenated table and all files' notes.
+
+    Raises
+    ------
+    RecordError, UserError
+        As `read_lbm_eval`; UserError when the labels do not match the files.
+    """
     labels = policy_labels(paths, policies)
     parts = [read_lbm_eval(p, label) for p, label in zip(paths, labels)]
     df = pd.concat([r.df for r in parts], ignore_index=True)

@@ -45,17 +45,33 @@ def _is_bool(x: Any) -> bool:
 
 def read_lerobot(path: str | os.PathLike[str], policy: str, task: str = _SINGLE_TASK,
                  start_seed: int | None = None, unpaired: bool = False, file_index: int = 0) -> ImportResult:
-    """One ``eval_info.json`` as a rollout table (policy = `policy`, one row per episode).
+    """One LeRobot ``eval_info.json`` as a rollout table (one row per episode).
 
     Parameters
     ----------
-    task: the task name of the single-task layout (the file does not record the environment).
-    start_seed: the seed the evaluation started from (LeRobot's ``--seed``); needed to pair
-        the multi-task layout, checked against the recorded seeds of the single-task layout.
-    unpaired: import episodes that cannot be paired (no seeds) with trial numbers of their own.
-    file_index: position of the file among those imported together (offsets unpaired trials).
+    path : str or os.PathLike
+        The ``eval_info.json`` (single-task ``per_episode`` or multi-task ``per_task`` layout).
+    policy : str
+        The policy label of every row.
+    task : str
+        The task name of the single-task layout (the file does not record the environment).
+    start_seed : int or None
+        The seed the evaluation started from (LeRobot's ``--seed``); needed to pair the
+        multi-task layout, checked against the recorded seeds of the single-task layout.
+    unpaired : bool
+        Import episodes that cannot be paired (no seeds) with trial numbers of their own.
+    file_index : int
+        Position of the file among those imported together (offsets unpaired trials).
 
-    Raises RecordError, one line naming file, record and field, on any deviation from the layout.
+    Returns
+    -------
+    ImportResult
+        The rollout table and notes on how trials were paired.
+
+    Raises
+    ------
+    RecordError
+        One line naming file, record and field, on any deviation from the layout.
     """
     source = str(path)
     data = load_json(path)
@@ -212,7 +228,31 @@ def _common_columns(df: pd.DataFrame) -> pd.DataFrame:
 
 def read_lerobot_files(paths: Sequence[Path], policies: Sequence[str] | None = None, task: str = _SINGLE_TASK,
                        start_seed: int | None = None, unpaired: bool = False) -> ImportResult:
-    """Several ``eval_info.json`` files (one per policy) as one rollout table."""
+    """Several ``eval_info.json`` files (one per policy) as one rollout table.
+
+    Parameters
+    ----------
+    paths : sequence of Path
+        The files, in command-line order.
+    policies : sequence of str or None
+        The policy label of each file; default: each file's folder name.
+    task : str
+        The task name of single-task files.
+    start_seed : int or None
+        The evaluations' start seed, as in `read_lerobot`.
+    unpaired : bool
+        As in `read_lerobot`.
+
+    Returns
+    -------
+    ImportResult
+        The concatenated table and all files' notes.
+
+    Raises
+    ------
+    RecordError, UserError
+        As `read_lerobot`; UserError when the labels do not match the files.
+    """
     labels = policy_labels(paths, policies)
     parts = [read_lerobot(p, label, task=task, start_seed=start_seed, unpaired=unpaired, file_index=i)
              for i, (p, label) in enumerate(zip(paths, labels))]

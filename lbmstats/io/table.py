@@ -30,7 +30,23 @@ _HINT_VALUES = {"0", "1", "success", "failure", "succeeded", "failed", "fail", "
 
 
 def parse_map(spec: str | None) -> dict[str, str]:
-    """``success=is_success,policy=ckpt`` -> {"is_success": "success", "ckpt": "policy"} (source -> target)."""
+    """The --map option: ``success=is_success,policy=ckpt`` -> {"is_success": "success", "ckpt": "policy"}.
+
+    Parameters
+    ----------
+    spec : str or None
+        Comma-separated ``schema_column=file_column`` pairs; None or empty for no renaming.
+
+    Returns
+    -------
+    dict of str to str
+        File column -> rollout-table column.
+
+    Raises
+    ------
+    UserError
+        A pair is malformed, names an unknown schema column, or maps a column twice.
+    """
     mapping: dict[str, str] = {}
     if not spec:
         return mapping
@@ -50,7 +66,24 @@ def parse_map(spec: str | None) -> dict[str, str]:
 
 
 def parse_outcomes(spec: str | None) -> tuple[set[str], set[str]] | None:
-    """``1/0`` -> ({"1"}, {"0"}); ``success|ok/failure`` -> ({"success", "ok"}, {"failure"})."""
+    """The --outcomes option: ``1/0`` -> ({"1"}, {"0"}); ``success|ok/failure`` -> ({"success", "ok"}, {"failure"}).
+
+    Parameters
+    ----------
+    spec : str or None
+        ``SUCCESS/FAILURE``, each side a ``|``-separated list of values (case-insensitive).
+
+    Returns
+    -------
+    tuple of (set of str, set of str) or None
+        The lower-cased success values and failure values; None when `spec` is None (outcomes
+        must then be true/false).
+
+    Raises
+    ------
+    UserError
+        A side is empty, there is no ``/``, or a value is on both sides.
+    """
     if spec is None:
         return None
     yes, sep, no = spec.partition("/")
@@ -68,8 +101,29 @@ def read_table(path: str | os.PathLike[str], mapping: dict[str, str] | None = No
                group_by: Sequence[str] | None = None) -> ImportResult:
     """A CSV or JSON Lines file as a validated rollout table (`lbmstats.schema.validate_rollouts`).
 
-    group_by: the outer grouping the table must be valid for (default domain, condition).
-    Raises RolloutTableError naming file, row (and CSV line) and column.
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A .csv or .jsonl/.ndjson file, one row per rollout.
+    mapping : dict of str to str or None
+        File column -> rollout-table column, from `parse_map`.
+    outcomes : tuple of (set of str, set of str) or None
+        Success and failure values of the success column, from `parse_outcomes`; None accepts
+        only true/false.
+    policy : str or None
+        The policy label of every row, for a file without a policy column.
+    group_by : sequence of str or None
+        The outer grouping the table must be valid for (default domain, condition).
+
+    Returns
+    -------
+    ImportResult
+        The validated table, and a note when rows pair by order (no trial column).
+
+    Raises
+    ------
+    RolloutTableError
+        One line naming file, row (and CSV line) and column.
     """
     source = str(path)
     p = Path(path)
@@ -152,7 +206,27 @@ def _outcomes(s: pd.Series, outcomes: tuple[set[str], set[str]] | None, source: 
 def read_table_files(paths: Sequence[Path], mapping: dict[str, str] | None = None,
                      outcomes: tuple[set[str], set[str]] | None = None,
                      policies: Sequence[str] | None = None, group_by: Sequence[str] | None = None) -> ImportResult:
-    """Several files as one table; `policies` (one per file) label files without a policy column."""
+    """Several files as one rollout table.
+
+    Parameters
+    ----------
+    paths : sequence of Path
+        The files, in command-line order.
+    mapping, outcomes, group_by
+        As in `read_table`, the same for every file.
+    policies : sequence of str or None
+        One policy label per file, for files without a policy column.
+
+    Returns
+    -------
+    ImportResult
+        The concatenated table and all files' notes.
+
+    Raises
+    ------
+    RolloutTableError, UserError
+        As `read_table`; UserError when the labels do not match the files.
+    """
     if policies and len(policies) != len(paths):
         raise UserError(f"--policy was given {len(policies)} time(s) for {len(paths)} file(s): "
                         "give one --policy per file, in the same order")
