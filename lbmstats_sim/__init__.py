@@ -28,9 +28,28 @@ def make_env(task: str, condition: str = "nominal", *, image_size: tuple[int, in
     """Gymnasium env for `task` under `condition` (see lbmstats_sim.env for the action/observation layout).
 
     `reset(seed=s)` makes the initial condition and the condition's perturbation a function of s only.
-    `seed` here is used by the first reset() without an explicit seed. `menagerie`: a local
-    mujoco_menagerie checkout whose FR3 meshes replace the arm visuals (physics unchanged); default
-    $LBMSTATS_MENAGERIE.
+
+    Parameters
+    ----------
+    task : str
+        A task of lbmstats_sim.tasks.
+    condition : str
+        A condition of lbmstats_sim.conditions ("nominal", or perturbations joined by ``+``).
+    image_size : tuple of (int, int) or None
+        Rendered camera images (height, width) in pixels (the CLI writes WxH); default (128, 128) when
+        `cameras` are given.
+    cameras : tuple of str
+        Station cameras to render.
+    seed : int or None
+        Used by the first reset() without an explicit seed.
+    menagerie : str or os.PathLike or None
+        A local mujoco_menagerie checkout whose FR3 meshes replace the arm visuals (physics
+        unchanged); default $LBMSTATS_MENAGERIE.
+
+    Returns
+    -------
+    LbmSimEnv
+        The environment.
     """
     from .env import LbmSimEnv
 

@@ -68,6 +68,10 @@ def run_campaign(tasks: Iterable[str], policies: Mapping[str, PolicyFactory | st
         `<out>.chunks/` for resuming.
     image_size, cameras
         Station backend only (an error together with `backend`): rendered cameras.
+    chunk_size
+        Trials per work unit (a chunk runs in one worker, on one env, and is cached for resuming).
+    progress
+        Show a progress bar on stderr.
     predicates
         Needs `out` and a backend with milestones: also writes `<out stem>.predicates.parquet`, one
         row per (policy, task, condition, trial, control step) with the milestone predicates'

@@ -42,7 +42,30 @@ class Chunk:
 
 def plan_chunks(backend: Backend, tasks: Iterable[str], policies: dict[str, PolicyFactory],
                 conditions: Iterable[str], trials: int, seed: int, chunk_size: int = CHUNK_SIZE) -> list[Chunk]:
-    """All chunks of a campaign, in a fixed order (task, condition, policy, trial range)."""
+    """All chunks of a campaign, in a fixed order (task, condition, policy, trial range).
+
+    Parameters
+    ----------
+    backend : Backend
+        Where the chunks' episodes run.
+    tasks : iterable of str
+        The campaign's tasks.
+    policies : dict of str to PolicyFactory
+        Policy label -> zero-argument factory.
+    conditions : iterable of str
+        The campaign's conditions.
+    trials : int
+        Trials 0..trials-1 of every (task, condition, policy).
+    seed : int
+        The campaign seed (trial t runs on `trial_seed(seed, t)`).
+    chunk_size : int
+        Trials per chunk (the last chunk of a cell may be shorter).
+
+    Returns
+    -------
+    list of Chunk
+        The chunks, each with its config hash.
+    """
     out = []
     conditions = list(conditions)
     for task in tasks:
@@ -58,8 +81,24 @@ def run_chunk(chunk: Chunk, predicates: bool = False) -> tuple[pd.DataFrame, pd.
     """Run the chunk's rollouts (one env, one policy instance reset per trial).
 
     Trial t uses trial seed `trial_seed(chunk.seed, t)`. A policy factory that fails gives
-    infra_failure rows. Returns (rows, per-step milestone values if `predicates` else None); the
-    driver caches both (lbmstats_sim.resume), so workers need no shared file system."""
+    infra_failure rows. The driver caches both results (lbmstats_sim.resume), so workers need no
+    shared file system.
+
+    Parameters
+    ----------
+    chunk : Chunk
+        The trial range of one (task, condition, policy).
+    predicates : bool
+        Also record the milestone predicates' values at every control step.
+
+    Returns
+    -------
+    rows : pandas.DataFrame
+        One finalized rollout-table row per trial.
+    predicates : pandas.DataFrame or None
+        One row per (trial, control step) with the milestone values (PRED_COLUMNS); None unless
+        `predicates`.
+    """
     from .rollout import make_policy, trial_seed
 
     be = chunk.backend
@@ -91,7 +130,20 @@ def run_chunk(chunk: Chunk, predicates: bool = False) -> tuple[pd.DataFrame, pd.
 
 
 def failed_chunk(chunk: Chunk, error: str) -> pd.DataFrame:
-    """infra_failure rows for every trial of a chunk whose worker died (not cached: a rerun retries)."""
+    """infra_failure rows for every trial of a chunk whose worker died (not cached: a rerun retries).
+
+    Parameters
+    ----------
+    chunk : Chunk
+        The chunk that did not finish.
+    error : str
+        The reason, stored in each row's `error` column.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One finalized infra_failure row per trial of the chunk.
+    """
     from .rollout import trial_seed
 
     be = chunk.backend

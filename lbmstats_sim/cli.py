@@ -285,7 +285,18 @@ def list_tasks() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point; returns the exit code (2 for bad input, 130 when interrupted)."""
+    """Console entry point of `lbmstats-sim`.
+
+    Parameters
+    ----------
+    argv : list of str or None
+        Arguments without the program name; None reads sys.argv.
+
+    Returns
+    -------
+    int
+        The exit code: 0, 1 when aborted, 2 for bad input, 130 when interrupted.
+    """
     from lbmstats.entry import error_line, run_typer
 
     try:

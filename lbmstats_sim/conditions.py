@@ -30,7 +30,23 @@ NAMED = {"nominal": (), "distribution_shift": VISUAL_KINDS, "physical_shift": PH
 
 
 def condition_kinds(condition: str) -> tuple[str, ...]:
-    """Perturbation kinds of a condition name (ValueError with the accepted forms otherwise)."""
+    """Perturbation kinds of a condition name.
+
+    Parameters
+    ----------
+    condition : str
+        "nominal", "distribution_shift", "physical_shift", or ``shift:<kind>,...``.
+
+    Returns
+    -------
+    tuple of str
+        The kinds the condition applies (empty for nominal).
+
+    Raises
+    ------
+    ValueError
+        Unknown condition or kind, with the accepted forms.
+    """
     if condition in NAMED:
         return NAMED[condition]
     if condition.startswith("shift:"):
@@ -66,7 +82,18 @@ class Perturbation:
     paraphrase: int | None = None  # index into the task's paraphrases
 
     def apply(self, objects: tuple[ObjectSpec, ...]) -> tuple[ObjectSpec, ...]:
-        """Scenario objects with the physical changes applied."""
+        """Scenario objects with the physical changes applied (fixed objects unchanged).
+
+        Parameters
+        ----------
+        objects : tuple of ObjectSpec
+            The scenario's nominal objects.
+
+        Returns
+        -------
+        tuple of ObjectSpec
+            The objects with this trial's size, mass and friction factors.
+        """
         out = []
         for o in objects:
             if o.fixed:
@@ -83,8 +110,28 @@ def _rgb(rng: np.random.Generator, lo: float = 0.05, hi: float = 1.0) -> tuple[f
 
 def sample_perturbation(condition: str, objects: tuple[ObjectSpec, ...], n_paraphrases: int,
                         seed: np.random.SeedSequence) -> Perturbation:
-    """Draw one trial's perturbation from `seed` (derived from trial seed and condition name only).
-    Each kind draws from its own child stream, so the kinds' values are independent of each other."""
+    """Draw one trial's perturbation of `condition`.
+
+    Each kind draws from its own child stream of `seed`, so the kinds' values are independent of
+    each other and a kind's values do not change when other kinds are added.
+
+    Parameters
+    ----------
+    condition : str
+        The condition name (see `condition_kinds`).
+    objects : tuple of ObjectSpec
+        The scenario's objects (sizes and masses to perturb).
+    n_paraphrases : int
+        Number of paraphrases of the task's instruction (the language shift picks one).
+    seed : numpy.random.SeedSequence
+        Derived from the trial seed and the condition name only (`lbmstats_sim.env.condition_seed`),
+        so paired trials of different policies see the same perturbation.
+
+    Returns
+    -------
+    Perturbation
+        Looks, physical factors, distractors and paraphrase of the trial.
+    """
     kinds = condition_kinds(condition)
     p = Perturbation(condition=condition)
     look = p.look

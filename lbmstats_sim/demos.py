@@ -53,7 +53,21 @@ def _sidecar(path: Path) -> Path:
 
 
 def write_episodes(path: str | os.PathLike, episodes: list[Episode]) -> None:
-    """Write episodes to one Parquet file (+ image sidecar when any episode has images)."""
+    """Write episodes to one Parquet file (+ an image sidecar when any episode has images), atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The demonstrations file; the layout and task versions go into its metadata.
+    episodes : list of Episode
+        Each with actions (T, 20), obs["proprio"] (T, 29), obs["objects"] (T, k*SLOT_DIM) and
+        optional obs["images/<camera>"] (T, H, W, 3) uint8.
+
+    Raises
+    ------
+    ValueError
+        An episode's arrays have the wrong shape.
+    """
     path = Path(path)
     cols: dict[str, list] = {k: [] for k in ("episode", "step", "task", "instruction", "seed", "success",
                                              "action", "obs/proprio", "obs/objects")}
@@ -108,7 +122,22 @@ def _stack_list(col: pa.ChunkedArray, width: int) -> np.ndarray:
 
 
 def check_versions(path: Path, meta: dict[bytes, bytes], objects_dim: int | None) -> None:
-    """DemoFormatError (one line) unless the file is of this observation layout and task version."""
+    """Refuse demonstrations of another observation layout or task version.
+
+    Parameters
+    ----------
+    path : Path
+        The file, for the message.
+    meta : dict of bytes to bytes
+        The Parquet schema metadata.
+    objects_dim : int or None
+        Width of the file's object vector, for the message.
+
+    Raises
+    ------
+    DemoFormatError
+        One line, telling the user to re-record with `lbmstats-sim demos`.
+    """
     try:
         layout = int(meta.get(META_LAYOUT, b"1"))
         version = int(meta.get(META_TASK_VERSION, b"1"))
@@ -127,7 +156,23 @@ def check_versions(path: Path, meta: dict[bytes, bytes], objects_dim: int | None
 
 
 def read_episodes(path: str | os.PathLike) -> list[Episode]:
-    """Read episodes written by `write_episodes` (images from the sidecar if present)."""
+    """Read episodes written by `write_episodes` (images from the sidecar if present).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The demonstrations file.
+
+    Returns
+    -------
+    list of Episode
+        In episode order.
+
+    Raises
+    ------
+    FileNotFoundError, ValueError, DemoFormatError
+        No such file, missing columns, or another layout/task version.
+    """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such demonstrations file")
@@ -161,8 +206,41 @@ def read_episodes(path: str | os.PathLike) -> list[Episode]:
 def record_demos(task: str, n: int, seed: int, factory: PolicyFactory, *, condition: str = "nominal",
                  image_size: tuple[int, int] | None = None, cameras: tuple[str, ...] = (),
                  only_success: bool = True, max_attempts: int | None = None) -> list[Episode]:
-    """Roll out `factory`'s policy on trial seeds seed, seed+1, ... until n episodes are collected
-    (successful ones only by default). Deterministic for a given seed."""
+    """Roll out `factory`'s policy on trial seeds seed, seed+1, ... until n episodes are collected.
+
+    Deterministic for a given seed.
+
+    Parameters
+    ----------
+    task : str
+        The task.
+    n : int
+        Episodes to collect.
+    seed : int
+        First trial seed.
+    factory : PolicyFactory
+        The demonstrating policy (usually the scripted expert).
+    condition : str
+        The condition of every episode.
+    image_size : tuple of (int, int) or None
+        Rendered image size (H, W), or None for no images.
+    cameras : tuple of str
+        Cameras to record.
+    only_success : bool
+        Keep successful episodes only (failed and infra_failure episodes are always skipped).
+    max_attempts : int or None
+        Rollouts to try at most (default 3 n + 10).
+
+    Returns
+    -------
+    list of Episode
+        The n episodes.
+
+    Raises
+    ------
+    RuntimeError
+        Fewer than n episodes in `max_attempts` rollouts.
+    """
     env = LbmSimEnv(task, condition, image_size=image_size, cameras=cameras)
     pol = factory()
     out: list[Episode] = []

@@ -67,17 +67,54 @@ WORKSPACE_HI = np.array([0.95, 0.75, 0.9])
 
 
 def stable_hash(text: str) -> int:
-    """Process-independent 32-bit hash of a string (Python's hash() is salted per process)."""
+    """Process-independent 32-bit hash of a string (Python's hash() is salted per process).
+
+    Parameters
+    ----------
+    text : str
+        The string.
+
+    Returns
+    -------
+    int
+        CRC-32 of its UTF-8 bytes.
+    """
     return zlib.crc32(text.encode("utf-8"))
 
 
 def ic_seed(trial_seed: int, scenario: str) -> np.random.SeedSequence:
-    """Initial-condition stream: depends on the trial seed and the scenario only."""
+    """Initial-condition stream: depends on the trial seed and the scenario only (not the policy).
+
+    Parameters
+    ----------
+    trial_seed : int
+        The trial seed.
+    scenario : str
+        The scenario name.
+
+    Returns
+    -------
+    numpy.random.SeedSequence
+        The stream the object placements are drawn from.
+    """
     return np.random.SeedSequence([int(trial_seed), stable_hash(scenario)])
 
 
 def condition_seed(trial_seed: int, condition: str) -> np.random.SeedSequence:
-    """Perturbation stream: depends on the trial seed and the condition only."""
+    """Perturbation stream: depends on the trial seed and the condition only (not the policy).
+
+    Parameters
+    ----------
+    trial_seed : int
+        The trial seed.
+    condition : str
+        The condition name.
+
+    Returns
+    -------
+    numpy.random.SeedSequence
+        The stream `sample_perturbation` draws from.
+    """
     return np.random.SeedSequence([int(trial_seed), stable_hash(condition), 1])
 
 
@@ -201,6 +238,26 @@ class LbmSimEnv(gym.Env):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Build the trial's scene from `seed` and place the arms at home.
+
+        Initial condition and perturbation are functions of the seed (and scenario, condition) only.
+
+        Parameters
+        ----------
+        seed : int or None
+            The trial seed; None uses the constructor's seed once, then a draw of the env's generator.
+        options : dict or None
+            Ignored (Gymnasium API).
+
+        Returns
+        -------
+        obs : dict
+            proprio (29,), objects (OBJECTS_DIM,), instruction, and images/<camera> (H, W, 3) uint8 when
+            cameras are rendered (lbmstats.action_observation).
+        info : dict
+            milestones (latched), milestones_now, milestone_steps, task_completion (fraction of
+            milestones reached), sim_time, step, mj_warnings and trial_seed.
+        """
         super().reset(seed=seed)
         if seed is None:
             seed = self._ctor_seed if self._ctor_seed is not None else int(self.np_random.integers(0, 2**31 - 1))
@@ -231,6 +288,33 @@ class LbmSimEnv(gym.Env):
         return self._obs(), self._info(False)
 
     def step(self, action: np.ndarray):
+        """One 10 Hz control step: IK towards the commanded TCP poses, then the physics substeps.
+
+        Success = all milestones reached and the success state held for SETTLE_STEPS control steps.
+
+        Parameters
+        ----------
+        action : numpy.ndarray
+            Shape (20,): per arm TCP xyz (m) and rot6d, then the gripper widths (m).
+
+        Returns
+        -------
+        obs : dict
+            As `reset`.
+        reward : float
+            1.0 on success, else 0.0.
+        terminated : bool
+            Success.
+        truncated : bool
+            The task's timeout without success.
+        info : dict
+            As `reset`, with ``success`` and ``mj_warnings`` (MuJoCo's cumulative warning count).
+
+        Raises
+        ------
+        RuntimeError, ValueError
+            step() before reset(), or an action of the wrong shape.
+        """
         if self.model is None:
             raise RuntimeError("call reset() before step()")
         a = np.asarray(action, dtype=np.float64).reshape(-1)
@@ -295,7 +379,20 @@ class LbmSimEnv(gym.Env):
         }
 
     def tcp_pose(self, side: str) -> tuple[np.ndarray, np.ndarray]:
-        """Measured TCP position and rotation matrix of one arm (base frame)."""
+        """Measured TCP position and rotation matrix of one arm (base frame).
+
+        Parameters
+        ----------
+        side : str
+            "left" or "right".
+
+        Returns
+        -------
+        position : numpy.ndarray
+            Shape (3,), m.
+        rotation : numpy.ndarray
+            Shape (3, 3).
+        """
         sid = self._tcp[side]
         return self.data.site_xpos[sid].copy(), self.data.site_xmat[sid].reshape(3, 3).copy()
 
@@ -315,7 +412,25 @@ class LbmSimEnv(gym.Env):
         return obs
 
     def render_camera(self, camera: str, size: tuple[int, int] | None = None) -> np.ndarray:
-        """RGB image (H, W, 3) uint8 of one camera at the current state (offscreen, no shadows)."""
+        """RGB image of one camera at the current state (offscreen, no shadows).
+
+        Parameters
+        ----------
+        camera : str
+            A station camera.
+        size : tuple of (int, int) or None
+            (H, W) in pixels; default the env's image size, else (128, 128).
+
+        Returns
+        -------
+        numpy.ndarray
+            (H, W, 3) uint8.
+
+        Raises
+        ------
+        RuntimeError
+            mujoco was imported before lbmstats_sim without MUJOCO_GL.
+        """
         h, w = size or self.image_size or (128, 128)
         import lbmstats_sim
 
@@ -334,6 +449,7 @@ class LbmSimEnv(gym.Env):
         return self.render_camera(self.cameras[0] if self.cameras else "scene_left")
 
     def close_renderer(self) -> None:
+        """Free the offscreen renderer (a later render makes a new one)."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -25,7 +25,20 @@ Done = Callable[[Chunk, pd.DataFrame, "pd.DataFrame | None", bool], None]  # las
 
 
 def run_serial(todo: list[Chunk], work: Work, done: Done, predicates: bool = False) -> None:
-    """In this process, in order."""
+    """In this process, in order.
+
+    Parameters
+    ----------
+    todo : list of Chunk
+        The chunks not in the resume cache.
+    work : callable
+        (chunk, predicates) -> (rows, predicates or None), usually `run_chunk`.
+    done : callable
+        Called per chunk with (chunk, rows, predicates, ok); ok is False for the infra_failure rows
+        of a chunk that raised (not cached, so a rerun retries).
+    predicates : bool
+        Record per-step milestone values.
+    """
     for ch in todo:
         try:
             df, pred = work(ch, predicates)
@@ -37,7 +50,22 @@ def run_serial(todo: list[Chunk], work: Work, done: Done, predicates: bool = Fal
 
 def run_process(todo: list[Chunk], work: Work, done: Done, predicates: bool = False,
                 workers: int | None = None) -> None:
-    """Spawned local process pool (`workers`, default all cores), one math thread per worker."""
+    """Spawned local process pool, one math thread per worker.
+
+    Parameters
+    ----------
+    todo : list of Chunk
+        The chunks not in the resume cache.
+    work : callable
+        (chunk, predicates) -> (rows, predicates or None), usually `run_chunk`.
+    done : callable
+        Called per chunk with (chunk, rows, predicates, ok); ok is False for the infra_failure rows
+        of a chunk that raised (not cached, so a rerun retries).
+    predicates : bool
+        Record per-step milestone values.
+    workers : int or None
+        Worker processes (default all cores).
+    """
     n = workers or os.cpu_count() or 1
     with single_threaded_children(), \
             ProcessPoolExecutor(max_workers=max(1, min(n, len(todo))), mp_context=mp.get_context("spawn")) as pool:
@@ -59,11 +87,32 @@ def run_ray(todo: list[Chunk], work: Work, done: Done, predicates: bool = False,
             address: str | None = None) -> None:
     """Ray tasks, one CPU each.
 
-    address None: start a local single-node cluster bound to 127.0.0.1 with `workers` CPUs (default
-    all cores) and shut it down afterwards; an already initialised Ray session is used as is.
-    address "HOST:PORT" (or "auto"): connect to that running cluster and leave it running; its
-    workers must be able to import the policy (and env) modules. MUJOCO_GL and PYTHONPATH of this
-    process are passed to the workers."""
+    An already initialised Ray session is used as is. MUJOCO_GL and PYTHONPATH of this process are
+    passed to the workers.
+
+    Parameters
+    ----------
+    todo : list of Chunk
+        The chunks not in the resume cache.
+    work : callable
+        (chunk, predicates) -> (rows, predicates or None), usually `run_chunk`.
+    done : callable
+        Called per chunk with (chunk, rows, predicates, ok); ok is False for the infra_failure rows
+        of a chunk that raised (not cached, so a rerun retries).
+    predicates : bool
+        Record per-step milestone values.
+    workers : int or None
+        CPUs of the local cluster (default all cores); unused with `address`.
+    address : str or None
+        None: start a local single-node cluster bound to 127.0.0.1 and shut it down afterwards.
+        "HOST:PORT" (or "auto"): connect to that running cluster and leave it running; its workers
+        must be able to import the policy (and env) modules.
+
+    Raises
+    ------
+    RuntimeError
+        Ray is not installed.
+    """
     try:
         import ray
     except ImportError:

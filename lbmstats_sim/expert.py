@@ -43,7 +43,18 @@ DROP_OFFSET = 0.02  # m: the object is dropped this far from the chest's centre,
 
 
 def grip_rot(yaw: float) -> np.ndarray:
-    """Top-down gripper orientation with yaw about world z."""
+    """Top-down gripper orientation with yaw about world z.
+
+    Parameters
+    ----------
+    yaw : float
+        rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        (3, 3) rotation matrix.
+    """
     return rot_z(yaw) @ DOWN
 
 
@@ -62,11 +73,26 @@ class ScriptedExpert:
         self.home: dict[str, np.ndarray] = {}
 
     def reset(self, instruction: str, seed: int) -> None:
+        """Start the state machine on the instruction's task (the expert is deterministic: `seed` is unused).
+
+        Parameters
+        ----------
+        instruction : str
+            The episode's language instruction (names the task).
+        seed : int
+            The trial seed; the policy's own randomness in this episode is a function of it alone.
+        """
         self.task = task_of_instruction(instruction)
         self.set_task(self.task)
 
     def set_task(self, task: Task) -> None:
-        """(Re)start the state machine on `task` (degraded variants may swap the task)."""
+        """(Re)start the state machine on `task` (degraded variants may swap the task).
+
+        Parameters
+        ----------
+        task : Task
+            The task whose steps to execute.
+        """
         self.task = task
         self.names = [o.name for o in task.scenario.objects]
         self.specs = {o.name: o for o in task.scenario.objects}
@@ -147,6 +173,18 @@ class ScriptedExpert:
 
     # -------------------------------------------------------------- policy
     def act(self, obs: dict) -> np.ndarray:
+        """The next action of the pick/place/handover/open state machine.
+
+        Parameters
+        ----------
+        obs : dict
+            The current observation.
+
+        Returns
+        -------
+        numpy.ndarray
+            The action, float32 of shape (20,): per arm the TCP position (m) and rot6d, then the two gripper widths (m) (lbmstats.action_observation).
+        """
         assert self.task is not None, "reset() first"
         proprio, objs = np.asarray(obs["proprio"]), np.asarray(obs["objects"])
         if not self.cmd:

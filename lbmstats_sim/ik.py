@@ -38,12 +38,48 @@ class ArmIK:
         self.lo, self.hi = lo + margin, hi - margin
 
     def fk(self, scratch: mujoco.MjData, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Forward kinematics of the TCP site.
+
+        Parameters
+        ----------
+        scratch : mujoco.MjData
+            Scratch data (overwritten).
+        q : numpy.ndarray
+            The arm's 7 joint angles (rad).
+
+        Returns
+        -------
+        position : numpy.ndarray
+            (3,), m.
+        rotation : numpy.ndarray
+            (3, 3).
+        """
         scratch.qpos[self.qadr] = q
         mujoco.mj_kinematics(self.model, scratch)
         return scratch.site_xpos[self.site].copy(), scratch.site_xmat[self.site].reshape(3, 3).copy()
 
     def solve(self, scratch: mujoco.MjData, q_cmd: np.ndarray, p_des: np.ndarray, r_des: np.ndarray) -> np.ndarray:
-        """New commanded joints moving the TCP towards (p_des, r_des), rate-limited, within joint limits."""
+        """New commanded joints moving the TCP towards (p_des, r_des), rate-limited, within joint limits.
+
+        Damped least squares with a null-space pull towards HOME_Q; the step is clipped to
+        MAX_STEP_POS (m) and MAX_STEP_ROT (rad) per control step.
+
+        Parameters
+        ----------
+        scratch : mujoco.MjData
+            Scratch data (overwritten).
+        q_cmd : numpy.ndarray
+            The current commanded joints (7,).
+        p_des : numpy.ndarray
+            Desired TCP position (3,), m.
+        r_des : numpy.ndarray
+            Desired TCP rotation (3, 3).
+
+        Returns
+        -------
+        numpy.ndarray
+            The new commanded joints (7,).
+        """
         q = q_cmd.copy()
         p0, r0 = self.fk(scratch, q)
         dp = p_des - p0

@@ -55,7 +55,18 @@ class Fr3Meshes:
 
 
 def resolve_menagerie(path: str | os.PathLike | None) -> Path | None:
-    """Checkout folder to use: `path`, else $LBMSTATS_MENAGERIE, else None. An empty string means none."""
+    """Checkout folder to use: `path`, else $LBMSTATS_MENAGERIE, else None.
+
+    Parameters
+    ----------
+    path : str or os.PathLike or None
+        A mujoco_menagerie checkout; an empty string means none.
+
+    Returns
+    -------
+    Path or None
+        The resolved folder, or None for the primitive arm visuals.
+    """
     if path is None:
         path = os.environ.get(ENV_VAR) or None
     if path is None or str(path) == "":
@@ -134,9 +145,25 @@ def _load_cached(root: Path, stamp: tuple[float, ...]) -> Fr3Meshes:
 
 
 def load_fr3_meshes(path: str | os.PathLike | Fr3Meshes) -> Fr3Meshes:
-    """Parse and validate `path/franka_fr3/fr3.xml` and its link meshes; raises ValueError (one line).
+    """Parse and validate `path/franka_fr3/fr3.xml` and its link meshes.
 
-    Results are cached per process (keyed by the files' modification times)."""
+    Results are cached per process (keyed by the files' modification times).
+
+    Parameters
+    ----------
+    path : str or os.PathLike or Fr3Meshes
+        A mujoco_menagerie checkout (Fr3Meshes are returned as they are).
+
+    Returns
+    -------
+    Fr3Meshes
+        The FR3 link meshes.
+
+    Raises
+    ------
+    ValueError
+        One line: missing folder or file, or meshes that do not validate.
+    """
     if isinstance(path, Fr3Meshes):
         return path
     root = Path(path).expanduser().resolve()
@@ -152,8 +179,20 @@ def load_fr3_meshes(path: str | os.PathLike | Fr3Meshes) -> Fr3Meshes:
 
 
 def add_fr3_meshes(spec: mujoco.MjSpec, meshes: Fr3Meshes, sides: tuple[str, ...]) -> None:
-    """Attach the link meshes to `<side>_base` (link0) and `<side>_link1..7` of a station spec as
-    visual-only, massless geoms, and hide those bodies' primitive geoms (render group 3)."""
+    """Attach the FR3 link meshes to a station spec as visual-only, massless geoms.
+
+    The meshes go on `<side>_base` (link0) and `<side>_link1..7`; those bodies' primitive geoms
+    are hidden (render group 3) but still simulated, so physics is unchanged.
+
+    Parameters
+    ----------
+    spec : mujoco.MjSpec
+        The station spec (modified).
+    meshes : Fr3Meshes
+        From `load_fr3_meshes`.
+    sides : tuple of str
+        The arms to dress ("left", "right").
+    """
     def key(m: LinkMesh) -> tuple:
         return (str(m.file), m.scale, m.refpos, m.refquat, int(m.inertia))
 

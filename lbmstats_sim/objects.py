@@ -123,7 +123,22 @@ class ObjectSpec:
         return hy - TRAY_HANDLE[1] * k, t + hh
 
     def scaled(self, factor: float, mass_factor: float = 1.0, friction_factor: float = 1.0) -> ObjectSpec:
-        """Copy with all lengths scaled (physical distribution shift)."""
+        """Copy with all lengths scaled (physical distribution shift).
+
+        Parameters
+        ----------
+        factor : float
+            Length factor.
+        mass_factor : float
+            Mass factor.
+        friction_factor : float
+            Sliding-friction factor.
+
+        Returns
+        -------
+        ObjectSpec
+            The scaled copy.
+        """
         return dataclasses.replace(
             self,
             size=tuple(float(v * factor) for v in self.size),
@@ -143,13 +158,41 @@ def _add_bin_geoms(body: mujoco.MjsBody, obj: ObjectSpec, common: dict, geoms: l
 
 
 def chest_knob_offset(obj: ObjectSpec) -> np.ndarray:
-    """Centre of a chest's knob in its lid's frame (origin on the hinge axis, lid shut = chest frame)."""
+    """Centre of a chest's knob in its lid's frame (origin on the hinge axis, lid shut = chest frame).
+
+    Parameters
+    ----------
+    obj : ObjectSpec
+        A chest.
+
+    Returns
+    -------
+    numpy.ndarray
+        (3,), m.
+    """
     hy = obj.size[1]
     return np.array([0.0, -2 * hy + 0.015, 2 * CHEST_LID_HALF_THICKNESS + CHEST_KNOB[2]])
 
 
 def chest_knob_world(obj: ObjectSpec, pos: np.ndarray, rot: np.ndarray, angle: float) -> np.ndarray:
-    """World position of a chest's knob centre with the lid open by `angle` (rad), chest at (pos, rot)."""
+    """World position of a chest's knob centre with the lid open by `angle`.
+
+    Parameters
+    ----------
+    obj : ObjectSpec
+        A chest.
+    pos : numpy.ndarray
+        The chest's position (3,), m.
+    rot : numpy.ndarray
+        The chest's rotation (3, 3).
+    angle : float
+        Lid opening, rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        (3,), m.
+    """
     c, s = np.cos(angle), np.sin(angle)
     k = chest_knob_offset(obj)
     in_lid = np.array([k[0], c * k[1] + s * k[2], -s * k[1] + c * k[2]])  # rotation about -x by angle
@@ -158,7 +201,26 @@ def chest_knob_world(obj: ObjectSpec, pos: np.ndarray, rot: np.ndarray, angle: f
 
 def add_object(parent: mujoco.MjsBody, obj: ObjectSpec, pos: np.ndarray, yaw: float,
                material: str | None = None) -> mujoco.MjsBody:
-    """Add the object's body (free joint unless fixed) and collision geoms under `parent`."""
+    """Add the object's body (free joint unless fixed) and collision geoms under `parent`.
+
+    Parameters
+    ----------
+    parent : mujoco.MjsBody
+        The body to attach to (the world body).
+    obj : ObjectSpec
+        The object.
+    pos : numpy.ndarray
+        Initial position (3,), m.
+    yaw : float
+        Initial yaw about z, rad.
+    material : str or None
+        A material of the spec, or None for the object's colour.
+
+    Returns
+    -------
+    mujoco.MjsBody
+        The new body.
+    """
     quat = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
     body = parent.add_body(name=obj.name, pos=list(pos), quat=quat)
     if not obj.fixed:

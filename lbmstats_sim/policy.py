@@ -30,16 +30,52 @@ from .tasks import TASKS, task_of_instruction
 class Policy(Protocol):
     """What the env loop calls: reset once per episode, act once per 10 Hz control step."""
 
-    def reset(self, instruction: str, seed: int) -> None: ...
+    def reset(self, instruction: str, seed: int) -> None:
+        """Start an episode.
 
-    def act(self, obs: dict) -> np.ndarray: ...
+        Parameters
+        ----------
+        instruction : str
+            The episode's language instruction (names the task).
+        seed : int
+            The trial seed: the policy's randomness in this episode must be a function of it (and
+            the policy's configuration) alone, so that reruns and executors agree.
+        """
+        ...
+
+    def act(self, obs: dict) -> np.ndarray:
+        """The action of one 10 Hz control step.
+
+        Parameters
+        ----------
+        obs : dict
+            proprio (29,), objects (OBJECTS_DIM,), instruction and optional images/<camera>
+            (lbmstats.action_observation).
+
+        Returns
+        -------
+        numpy.ndarray
+            The action (20,): per arm TCP xyz (m) and rot6d, then the two gripper widths (m).
+        """
+        ...
 
 
 PolicyFactory = Callable[[], Policy]
 
 
 def hold_action(proprio: np.ndarray) -> np.ndarray:
-    """Action that keeps both TCPs where they are (from the proprio observation) with current widths."""
+    """Action that keeps both TCPs where they are with the current gripper widths.
+
+    Parameters
+    ----------
+    proprio : numpy.ndarray
+        The proprio observation (29,).
+
+    Returns
+    -------
+    numpy.ndarray
+        The action (20,), float32.
+    """
     p = np.asarray(proprio, dtype=np.float32)
     return np.concatenate([p[0:9], p[9:18], p[27:29]]).astype(np.float32)
 
@@ -55,6 +91,15 @@ class DegradedExpert:
 
     def reset(self, instruction: str, seed: int) -> None:
         # the policy's own randomness: a stream of its seed and its configuration only
+        """Start an episode: seed the degradations' stream with (seed, configuration) and maybe swap the task (wrong_task).
+
+        Parameters
+        ----------
+        instruction : str
+            The episode's language instruction (names the task).
+        seed : int
+            The trial seed; the policy's own randomness in this episode is a function of it alone.
+        """
         self.rng = np.random.default_rng([int(seed), zlib.crc32(repr(self._key()).encode())])
         task = task_of_instruction(instruction)
         if self.wrong_task > 0 and self.rng.random() < self.wrong_task:
@@ -70,6 +115,18 @@ class DegradedExpert:
         return ("degraded", self.noise, self.lag, self.wrong_task, self.pause)
 
     def act(self, obs: dict) -> np.ndarray:
+        """The expert's action after the pause, with Gaussian noise on the TCP positions and `lag` steps of delay.
+
+        Parameters
+        ----------
+        obs : dict
+            The current observation.
+
+        Returns
+        -------
+        numpy.ndarray
+            The action, float32 of shape (20,): per arm the TCP position (m) and rot6d, then the two gripper widths (m) (lbmstats.action_observation).
+        """
         self.t += 1
         if self.t <= int(round(self.pause * 10)):
             return hold_action(obs["proprio"])
@@ -104,7 +161,24 @@ _KEYS = {"noise": float, "lag": int, "wrong_task": float, "pause": float}
 
 
 def parse_policy(spec: str) -> PolicyFactory:
-    """Factory for a policy spec string (see module docstring); ValueError with a one-line reason."""
+    """Factory for a policy spec string (see module docstring).
+
+    Parameters
+    ----------
+    spec : str
+        ``expert``, ``expert:key=value,...`` or ``package.module:callable``.
+
+    Returns
+    -------
+    PolicyFactory
+        A picklable zero-argument factory.
+
+    Raises
+    ------
+    ValueError
+        One line: unknown form or key, a non-number, an out-of-range degradation, or an
+        unimportable callable.
+    """
     spec = spec.strip()
     if spec == "expert":
         return ExpertFactory()

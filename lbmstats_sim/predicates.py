@@ -44,16 +44,63 @@ class WorldView:
         self._pairs = {(int(min(a, b)), int(max(a, b))) for a, b in touching}
 
     def touching(self, a: int, b: int) -> bool:
+        """Whether bodies `a` and `b` are in contact now.
+
+        Parameters
+        ----------
+        a, b : int
+            MuJoCo body ids.
+
+        Returns
+        -------
+        bool
+            True if some contact pair joins them.
+        """
         return (min(a, b), max(a, b)) in self._pairs
 
     def pos(self, name: str) -> np.ndarray:
+        """World position of an object's body origin.
+
+        Parameters
+        ----------
+        name : str
+            A scenario object (body name).
+
+        Returns
+        -------
+        numpy.ndarray
+            (3,), m (a view into the sim data).
+        """
         return self.data.xpos[self.body[name]]
 
     def mat(self, name: str) -> np.ndarray:
+        """World rotation matrix of an object's body.
+
+        Parameters
+        ----------
+        name : str
+            A scenario object (body name).
+
+        Returns
+        -------
+        numpy.ndarray
+            (3, 3).
+        """
         return self.data.xmat[self.body[name]].reshape(3, 3)
 
     def grasped_by(self, name: str) -> str | None:
-        """Arm whose two fingers both touch the object, else None."""
+        """Arm whose two fingers both touch the object, else None.
+
+        Parameters
+        ----------
+        name : str
+            A scenario object (body name).
+
+        Returns
+        -------
+        str or None
+            "left", "right" or None.
+        """
         b = self.body[name]
         for side, (fa, fb) in self.finger_bodies.items():
             if self.touching(b, fa) and self.touching(b, fb):
@@ -61,11 +108,22 @@ class WorldView:
         return None
 
     def tilt_deg(self, name: str) -> float:
-        """Angle (degrees) between the object's resting axis and the world vertical.
+        """Angle between the object's resting axis and the world vertical.
 
         Cylinders stand on a flat end (axis = body z); boxes may rest on any face (the body axis
         closest to the vertical); capsules lie on their side (0 when the long axis x is horizontal);
-        spheres have no orientation (always 0)."""
+        spheres have no orientation (always 0).
+
+        Parameters
+        ----------
+        name : str
+            A scenario object (body name).
+
+        Returns
+        -------
+        float
+            Degrees, in [0, 90].
+        """
         shape = self.objects[name].shape
         r = self.mat(name)
         if shape == "sphere":
@@ -79,33 +137,104 @@ class WorldView:
         return float(np.degrees(np.arccos(min(1.0, c))))
 
     def speeds(self, name: str) -> tuple[float, float]:
-        """(linear speed of the body origin in m/s, angular speed in rad/s), world frame."""
+        """Linear and angular speed of the object, world frame.
+
+        Parameters
+        ----------
+        name : str
+            A scenario object (body name).
+
+        Returns
+        -------
+        linear : float
+            Speed of the body origin, m/s.
+        angular : float
+            rad/s.
+        """
         vel = np.zeros(6)
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, self.body[name], vel, 0)
         return float(np.linalg.norm(vel[3:])), float(np.linalg.norm(vel[:3]))
 
     def held_by(self, name: str, side: str) -> bool:
-        """Both fingers of the `side` gripper touch the object (another gripper may hold it too)."""
+        """Both fingers of the `side` gripper touch the object (another gripper may hold it too).
+
+        Parameters
+        ----------
+        name : str
+            A scenario object (body name).
+        side : str
+            "left" or "right".
+
+        Returns
+        -------
+        bool
+        """
         b = self.body[name]
         fa, fb = self.finger_bodies[side]
         return self.touching(b, fa) and self.touching(b, fb)
 
     def touched_by(self, name: str, side: str) -> bool:
-        """Some finger of the `side` gripper touches the object."""
+        """Some finger of the `side` gripper touches the object.
+
+        Parameters
+        ----------
+        name : str
+            A scenario object (body name).
+        side : str
+            "left" or "right".
+
+        Returns
+        -------
+        bool
+        """
         b = self.body[name]
         return any(self.touching(b, f) for f in self.finger_bodies[side])
 
     def lid_angle(self, name: str) -> float:
-        """Opening angle (rad, 0 = shut) of a chest's lid."""
+        """Opening angle of a chest's lid.
+
+        Parameters
+        ----------
+        name : str
+            A chest.
+
+        Returns
+        -------
+        float
+            rad, 0 = shut.
+        """
         return float(self.data.qpos[self.model.joint(f"{name}_lid_hinge").qposadr[0]])
 
     def lid_held_by(self, name: str, side: str) -> bool:
-        """Both fingers of the `side` gripper touch the chest's lid (its knob)."""
+        """Both fingers of the `side` gripper touch the chest's lid (its knob).
+
+        Parameters
+        ----------
+        name : str
+            A chest.
+        side : str
+            "left" or "right".
+
+        Returns
+        -------
+        bool
+        """
         b = self.model.body(f"{name}_lid").id
         fa, fb = self.finger_bodies[side]
         return self.touching(b, fa) and self.touching(b, fb)
 
     def finger_contact(self, name: str) -> bool:
+        """Some finger of either gripper touches the object.
+
+        Parameters
+        ----------
+        name : str
+            A scenario object (body name).
+
+        Returns
+        -------
+        bool
+        """
         b = self.body[name]
         return any(self.touching(b, f) for pair in self.finger_bodies.values() for f in pair)
 
@@ -114,27 +243,80 @@ Predicate = Callable[[WorldView], bool]
 
 
 def grasped(obj: str) -> Predicate:
-    """Both fingers of one gripper touch `obj`."""
+    """Both fingers of one gripper touch `obj`.
+
+    Parameters
+    ----------
+    obj : str
+        The object.
+
+    Returns
+    -------
+    Predicate
+        WorldView -> bool, evaluated on the current state (not latched).
+    """
     return lambda w: w.grasped_by(obj) is not None
 
 
 def grasped_with(obj: str, side: str) -> Predicate:
-    """Both fingers of the `side` gripper touch `obj` (side 'both': of each gripper)."""
+    """Both fingers of the `side` gripper touch `obj`.
+
+    Parameters
+    ----------
+    obj : str
+        The object.
+    side : str
+        "left", "right", or "both" (both fingers of each gripper).
+
+    Returns
+    -------
+    Predicate
+        WorldView -> bool, evaluated on the current state (not latched).
+    """
     if side == "both":
         return lambda w: w.held_by(obj, "left") and w.held_by(obj, "right")
     return lambda w: w.held_by(obj, side)
 
 
 def lifted_with(obj: str, side: str, height: float = LIFT_HEIGHT) -> Predicate:
-    """`obj` is held by the `side` gripper (or by both, side 'both') and `height` above its
-    resting height."""
+    """`obj` is held by the `side` gripper (or by both) and `height` above its resting height.
+
+    Parameters
+    ----------
+    obj : str
+        The object.
+    side : str
+        "left", "right" or "both".
+    height : float
+        Lift above the resting height, m.
+
+    Returns
+    -------
+    Predicate
+        WorldView -> bool, evaluated on the current state (not latched).
+    """
     held = grasped_with(obj, side)
     return lambda w: held(w) and w.pos(obj)[2] > w.objects[obj].rest_z + height
 
 
 def handed_over(obj: str, side: str, height: float = LIFT_HEIGHT) -> Predicate:
-    """`obj` is held by the `side` gripper only (no finger of the other gripper touches it) and is
-    `height` above its resting height: a mid-air handover has completed."""
+    """`obj` is held by the `side` gripper only (no finger of the other touches it) and `height`
+    above its resting height: a mid-air handover has completed.
+
+    Parameters
+    ----------
+    obj : str
+        The object.
+    side : str
+        The receiving arm.
+    height : float
+        Lift above the resting height, m.
+
+    Returns
+    -------
+    Predicate
+        WorldView -> bool, evaluated on the current state (not latched).
+    """
     other = "right" if side == "left" else "left"
 
     def pred(w: WorldView) -> bool:
@@ -147,24 +329,80 @@ OPEN_ANGLE = 0.9  # rad (52 deg): a lid at least this far open leaves room to pu
 
 
 def held_open(container: str, side: str, min_angle: float = OPEN_ANGLE) -> Predicate:
-    """The chest's lid is held by the `side` gripper and open by at least `min_angle` rad."""
+    """The chest's lid is held by the `side` gripper and open by at least `min_angle`.
+
+    Parameters
+    ----------
+    container : str
+        A chest.
+    side : str
+        "left" or "right".
+    min_angle : float
+        rad.
+
+    Returns
+    -------
+    Predicate
+        WorldView -> bool, evaluated on the current state (not latched).
+    """
     return lambda w: w.lid_held_by(container, side) and w.lid_angle(container) >= min_angle
 
 
 def lifted(obj: str, height: float = LIFT_HEIGHT) -> Predicate:
-    """`obj` is grasped and its origin is `height` above its resting height on the table."""
+    """`obj` is grasped and its origin is `height` above its resting height on the table.
+
+    Parameters
+    ----------
+    obj : str
+        The object.
+    height : float
+        Lift above the resting height, m.
+
+    Returns
+    -------
+    Predicate
+        WorldView -> bool, evaluated on the current state (not latched).
+    """
     def pred(w: WorldView) -> bool:
         return w.grasped_by(obj) is not None and w.pos(obj)[2] > w.objects[obj].rest_z + height
     return pred
 
 
 def upright(obj: str, max_tilt_deg: float = MAX_TILT_DEG) -> Predicate:
-    """`obj` rests as it should: its resting axis within `max_tilt_deg` of the vertical."""
+    """`obj` rests as it should: its resting axis within `max_tilt_deg` of the vertical.
+
+    Parameters
+    ----------
+    obj : str
+        The object.
+    max_tilt_deg : float
+        Degrees (see `WorldView.tilt_deg`).
+
+    Returns
+    -------
+    Predicate
+        WorldView -> bool, evaluated on the current state (not latched).
+    """
     return lambda w: w.tilt_deg(obj) <= max_tilt_deg
 
 
 def at_rest(obj: str, max_speed: float = REST_SPEED, max_angular: float = REST_ANGULAR_SPEED) -> Predicate:
-    """`obj` is (momentarily) still: origin speed and angular speed below the thresholds."""
+    """`obj` is (momentarily) still: origin speed and angular speed below the thresholds.
+
+    Parameters
+    ----------
+    obj : str
+        The object.
+    max_speed : float
+        m/s.
+    max_angular : float
+        rad/s.
+
+    Returns
+    -------
+    Predicate
+        WorldView -> bool, evaluated on the current state (not latched).
+    """
     def pred(w: WorldView) -> bool:
         v, om = w.speeds(obj)
         return v < max_speed and om < max_angular
@@ -180,7 +418,22 @@ def _inside_support(w: WorldView, obj: str, support: str, margin: float) -> bool
 
 
 def on(obj: str, support: str, margin: float = 0.0) -> Predicate:
-    """`obj` rests on `support`: touching it, centre above its top face and inside its outline, released."""
+    """`obj` rests on `support`: touching it, centre above its top face and inside its outline, released.
+
+    Parameters
+    ----------
+    obj : str
+        The object.
+    support : str
+        The supporting object.
+    margin : float
+        How far inside the support's outline the centre must be, m.
+
+    Returns
+    -------
+    Predicate
+        WorldView -> bool, evaluated on the current state (not latched).
+    """
     def pred(w: WorldView) -> bool:
         if w.finger_contact(obj) or not w.touching(w.body[obj], w.body[support]):
             return False
@@ -190,7 +443,20 @@ def on(obj: str, support: str, margin: float = 0.0) -> Predicate:
 
 
 def inside(obj: str, container: str) -> Predicate:
-    """`obj` is inside the open container (within its inner walls, below the rim) and released."""
+    """`obj` is inside the open container (within its inner walls, below the rim) and released.
+
+    Parameters
+    ----------
+    obj : str
+        The object.
+    container : str
+        The container.
+
+    Returns
+    -------
+    Predicate
+        WorldView -> bool, evaluated on the current state (not latched).
+    """
     def pred(w: WorldView) -> bool:
         if w.finger_contact(obj):
             return False
@@ -202,5 +468,16 @@ def inside(obj: str, container: str) -> Predicate:
 
 
 def all_of(*preds: Predicate) -> Predicate:
-    """Conjunction of predicates on the same state."""
+    """Conjunction of predicates on the same state.
+
+    Parameters
+    ----------
+    *preds : Predicate
+        The predicates.
+
+    Returns
+    -------
+    Predicate
+        WorldView -> bool, evaluated on the current state (not latched).
+    """
     return lambda w: all(p(w) for p in preds)

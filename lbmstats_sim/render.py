@@ -14,7 +14,23 @@ from .env import LbmSimEnv
 
 
 def encode_png(rgb: np.ndarray) -> bytes:
-    """PNG bytes of an (H, W, 3) uint8 image (8-bit RGB, no filtering)."""
+    """PNG bytes of an RGB image (8-bit RGB, no filtering).
+
+    Parameters
+    ----------
+    rgb : numpy.ndarray
+        (H, W, 3) uint8.
+
+    Returns
+    -------
+    bytes
+        The PNG file.
+
+    Raises
+    ------
+    ValueError
+        Not an (H, W, 3) image.
+    """
     img = np.ascontiguousarray(rgb, dtype=np.uint8)
     if img.ndim != 3 or img.shape[2] != 3:
         raise ValueError(f"expected (H, W, 3) uint8 image, got {img.shape}")
@@ -29,15 +45,49 @@ def encode_png(rgb: np.ndarray) -> bytes:
 
 
 def write_png(path: str | os.PathLike, rgb: np.ndarray) -> Path:
-    """Write an RGB image as PNG atomically."""
+    """Write an RGB image as PNG atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The PNG file.
+    rgb : numpy.ndarray
+        (H, W, 3) uint8.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
     return atomic_write_bytes(path, encode_png(rgb))
 
 
 def initial_condition_image(task: str, seed: int, condition: str = "nominal",
                             cameras: tuple[str, ...] = ("scene_left", "scene_right"),
                             size: tuple[int, int] = (240, 320)) -> np.ndarray:
-    """Image grid of the initial condition of trial seed `seed`: one row per condition (nominal first,
-    then `condition` if it differs), one column per camera."""
+    """Image grid of the initial condition of trial seed `seed`.
+
+    One row per condition (nominal first, then `condition` if it differs), one column per camera,
+    separated by 4-pixel white lines.
+
+    Parameters
+    ----------
+    task : str
+        The task.
+    seed : int
+        The trial seed.
+    condition : str
+        The condition shown below nominal.
+    cameras : tuple of str
+        Station cameras, one column each.
+    size : tuple of (int, int)
+        (H, W) of each camera image, pixels.
+
+    Returns
+    -------
+    numpy.ndarray
+        (rows, columns, 3) uint8.
+    """
     rows = []
     conds = ["nominal"] if condition == "nominal" else ["nominal", condition]
     for cond in conds:

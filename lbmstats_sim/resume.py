@@ -27,18 +27,67 @@ class ChunkCache:
 
     @classmethod
     def for_output(cls, out: str | os.PathLike) -> ChunkCache:
+        """The cache of a campaign written to `out`: the folder `<out>.chunks/` (created).
+
+        Parameters
+        ----------
+        out : str or os.PathLike
+            The rollout table's path.
+
+        Returns
+        -------
+        ChunkCache
+            The cache.
+        """
         cache = cls(Path(str(out) + ".chunks"))
         cache.folder.mkdir(parents=True, exist_ok=True)
         return cache
 
     def path(self, chunk: Chunk) -> Path:
+        """Where the chunk's rows are cached.
+
+        Parameters
+        ----------
+        chunk : Chunk
+            The chunk (its key names the files).
+
+        Returns
+        -------
+        Path
+            ``<folder>/<key>.parquet``.
+        """
         return self.folder / f"{chunk.key}.parquet"
 
     def predicates(self, chunk: Chunk) -> Path:
+        """Where the chunk's per-step predicates are cached.
+
+        Parameters
+        ----------
+        chunk : Chunk
+            The chunk (its key names the files).
+
+        Returns
+        -------
+        Path
+            ``<folder>/<key>.predicates.parquet``.
+        """
         return self.folder / f"{chunk.key}.predicates.parquet"
 
     def load(self, chunk: Chunk, predicates: bool = False) -> pd.DataFrame | None:
-        """The finished chunk's rows (validated), or None when it must run (again)."""
+        """The finished chunk's rows (validated), or None when it must run (again).
+
+        Parameters
+        ----------
+        chunk : Chunk
+            The chunk (its key names the files).
+        predicates : bool
+            The campaign records predicates: a chunk without its predicates file must rerun.
+
+        Returns
+        -------
+        pandas.DataFrame or None
+            The finalized rows, or None.
+        """
         from lbmstats.schema import read_rollouts
 
         path = self.path(chunk)
@@ -48,7 +97,22 @@ class ChunkCache:
 
     def split(self, chunks: Iterable[Chunk], predicates: bool = False,
               ) -> tuple[dict[str, pd.DataFrame], list[Chunk]]:
-        """(rows of finished chunks by key, chunks still to run)."""
+        """Finished chunks and chunks still to run.
+
+        Parameters
+        ----------
+        chunks : iterable of Chunk
+            The campaign's chunks.
+        predicates : bool
+            As in `load`.
+
+        Returns
+        -------
+        done : dict of str to pandas.DataFrame
+            Rows of the finished chunks by chunk key.
+        todo : list of Chunk
+            The chunks to run.
+        """
         done: dict[str, pd.DataFrame] = {}
         todo = []
         for ch in chunks:
@@ -60,6 +124,15 @@ class ChunkCache:
         return done, todo
 
     def write(self, chunk: Chunk, df: pd.DataFrame) -> None:
+        """Cache a finished chunk's rows (validated, atomic).
+
+        Parameters
+        ----------
+        chunk : Chunk
+            The chunk (its key names the files).
+        df : pandas.DataFrame
+            Its rows.
+        """
         from lbmstats.schema import write_rollouts
 
         write_rollouts(df, self.path(chunk))

@@ -29,13 +29,45 @@ MOTION_THRESHOLD = 0.01  # m
 
 
 def trial_seed(campaign_seed: int, trial: int) -> int:
-    """Seed of trial `trial` of a campaign: the same for every task, condition and policy."""
+    """Seed of trial `trial` of a campaign: the same for every task, condition and policy (the pairing).
+
+    Parameters
+    ----------
+    campaign_seed : int
+        The campaign's seed.
+    trial : int
+        The trial index.
+
+    Returns
+    -------
+    int
+        A 31-bit seed from SeedSequence([campaign_seed, trial]).
+    """
     return int(np.random.SeedSequence([int(campaign_seed), int(trial)]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
 def config_hash(task: str, condition: str, policy: str, factory: Any, image_size: tuple[int, int] | None,
                 cameras: tuple[str, ...]) -> str:
-    """Short hash of everything that defines a rollout's distribution (not the trial)."""
+    """Short hash of everything that defines a rollout's distribution (not the trial).
+
+    Parameters
+    ----------
+    task, condition : str
+        The rollout's task (its full definition enters the hash) and condition.
+    policy : str
+        The policy label.
+    factory : Any
+        The policy factory (its repr).
+    image_size : tuple of (int, int) or None
+        Rendered image size.
+    cameras : tuple of str
+        Rendered cameras.
+
+    Returns
+    -------
+    str
+        16 hex digits of SHA-256, with the mujoco, sim and station versions.
+    """
     t = get_task(task)
     payload = json.dumps({
         "task": repr(t), "condition": condition, "policy": policy, "factory": repr(factory),
@@ -59,8 +91,32 @@ def run_rollout(env: LbmSimEnv, policy: Policy, *, policy_name: str, trial: int,
                 ) -> tuple[dict[str, Any], EpisodeRecord | None]:
     """Run one episode to success or timeout. Exceptions become a status=infra_failure row.
 
-    record: keep observations, actions and per-step milestone values; record_predicates: keep only
-    the per-step milestone values (current truth, not latched) in the returned EpisodeRecord."""
+    Parameters
+    ----------
+    env : LbmSimEnv
+        The env (reset on `seed`).
+    policy : Policy
+        Reset with (instruction, seed).
+    policy_name : str
+        The row's policy label.
+    trial : int
+        The row's trial index.
+    seed : int
+        The trial seed.
+    cfg_hash : str
+        Stored in the row's config_hash.
+    record : bool
+        Keep observations, actions and per-step milestone values.
+    record_predicates : bool
+        Keep only the per-step milestone values (current truth, not latched).
+
+    Returns
+    -------
+    row : dict
+        One rollout-table row (success, task_completion, milestones, status, durations, ...).
+    record : EpisodeRecord or None
+        What was recorded; None unless `record` or `record_predicates`.
+    """
     task = env.task
     started = _dt.datetime.now(_dt.UTC).isoformat()
     t0 = time.perf_counter()
@@ -116,7 +172,23 @@ def run_rollout(env: LbmSimEnv, policy: Policy, *, policy_name: str, trial: int,
 
 
 def make_policy(factory: PolicyFactory) -> Policy:
-    """Build a policy from its factory and check it has the protocol's methods."""
+    """Build a policy from its factory and check it has the protocol's methods.
+
+    Parameters
+    ----------
+    factory : PolicyFactory
+        A zero-argument callable.
+
+    Returns
+    -------
+    Policy
+        The policy.
+
+    Raises
+    ------
+    TypeError
+        The object lacks reset()/act().
+    """
     pol = factory()
     if not (callable(getattr(pol, "reset", None)) and callable(getattr(pol, "act", None))):
         raise TypeError(f"factory {factory!r} returned {type(pol).__name__}, which lacks reset()/act()")

@@ -8,19 +8,52 @@ import numpy as np
 
 
 def rot_z(yaw: float) -> np.ndarray:
-    """Rotation about z by yaw radians."""
+    """Rotation about z.
+
+    Parameters
+    ----------
+    yaw : float
+        rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        (3, 3) rotation matrix.
+    """
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def rot_x(angle: float) -> np.ndarray:
-    """Rotation about x by angle radians."""
+    """Rotation about x.
+
+    Parameters
+    ----------
+    angle : float
+        rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        (3, 3) rotation matrix.
+    """
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def mat_to_quat(mat: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix."""
+    """Unit quaternion of a rotation matrix (MuJoCo's mju_mat2Quat).
+
+    Parameters
+    ----------
+    mat : numpy.ndarray
+        (3, 3) rotation matrix.
+
+    Returns
+    -------
+    numpy.ndarray
+        (4,), (w, x, y, z).
+    """
     import mujoco
 
     q = np.zeros(4)
@@ -29,7 +62,18 @@ def mat_to_quat(mat: np.ndarray) -> np.ndarray:
 
 
 def quat_to_mat(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a (w, x, y, z) quaternion."""
+    """Rotation matrix of a quaternion (MuJoCo's mju_quat2Mat).
+
+    Parameters
+    ----------
+    quat : numpy.ndarray
+        (4,), (w, x, y, z).
+
+    Returns
+    -------
+    numpy.ndarray
+        (3, 3) rotation matrix.
+    """
     import mujoco
 
     m = np.zeros(9)
@@ -38,7 +82,20 @@ def quat_to_mat(quat: np.ndarray) -> np.ndarray:
 
 
 def rotation_error(r_des: np.ndarray, r_cur: np.ndarray) -> np.ndarray:
-    """World-frame rotation vector w with exp([w]) @ r_cur = r_des (angle <= pi)."""
+    """World-frame rotation vector w with exp([w]) @ r_cur = r_des (angle <= pi).
+
+    Parameters
+    ----------
+    r_des : numpy.ndarray
+        Desired rotation (3, 3).
+    r_cur : numpy.ndarray
+        Current rotation (3, 3).
+
+    Returns
+    -------
+    numpy.ndarray
+        (3,), axis times angle (rad).
+    """
     r_err = r_des @ r_cur.T
     cos = np.clip((np.trace(r_err) - 1.0) / 2.0, -1.0, 1.0)
     angle = np.arccos(cos)
@@ -58,6 +115,17 @@ def rotation_error(r_des: np.ndarray, r_cur: np.ndarray) -> np.ndarray:
 
 
 def yaw_of(mat: np.ndarray) -> float:
-    """Yaw (rotation about world z) of the body x axis."""
+    """Yaw (rotation about world z) of the body x axis.
+
+    Parameters
+    ----------
+    mat : numpy.ndarray
+        Rotation matrix (3, 3) or its 9 entries.
+
+    Returns
+    -------
+    float
+        rad, in (-pi, pi].
+    """
     m = np.asarray(mat).reshape(3, 3)
     return float(np.arctan2(m[1, 0], m[0, 0]))

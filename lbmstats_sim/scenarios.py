@@ -31,7 +31,18 @@ class Region:
     yaw: tuple[float, float] = (-np.pi, np.pi)
 
     def widened(self, factor: float) -> Region:
-        """Region grown about its centre by `factor` (placement-range distribution shift), clipped to the table."""
+        """Region grown about its centre by `factor` (placement-range distribution shift), clipped to the table.
+
+        Parameters
+        ----------
+        factor : float
+            Factor on the x and y half-ranges (yaw range unchanged).
+
+        Returns
+        -------
+        Region
+            The widened region.
+        """
         def grow(r: tuple[float, float], lim: tuple[float, float]) -> tuple[float, float]:
             c, h = (r[0] + r[1]) / 2, (r[1] - r[0]) / 2 * factor
             return (max(c - h, lim[0]), min(c + h, lim[1]))
@@ -48,6 +59,23 @@ class Scenario:
     clearance: float = 0.03
 
     def object(self, name: str) -> ObjectSpec:
+        """The scenario's object of that name.
+
+        Parameters
+        ----------
+        name : str
+            The object name.
+
+        Returns
+        -------
+        ObjectSpec
+            The object.
+
+        Raises
+        ------
+        KeyError
+            The scenario has no such object.
+        """
         for o in self.objects:
             if o.name == name:
                 return o
@@ -65,9 +93,31 @@ def sample_placements(objects: tuple[ObjectSpec, ...], regions: dict[str, Region
     """Rejection-sample (xyz, yaw) per object: uniform in its region, footprints separated by `clearance`.
 
     Objects are drawn in order; a draw whose footprint circle comes closer than `clearance` to an
-    earlier one (or to a circle in `avoid`, given as (xy, radius)) is rejected; after 50 rejections of
-    one object the whole configuration restarts. The result is a draw from the uniform distribution
-    on non-interpenetrating configurations (up to the small restart bias). Objects rest on the table.
+    earlier one (or to a circle in `avoid`) is rejected; after 50 rejections of one object the whole
+    configuration restarts. The result is a draw from the uniform distribution on
+    non-interpenetrating configurations (up to the small restart bias). Objects rest on the table.
+
+    Parameters
+    ----------
+    objects : tuple of ObjectSpec
+        The objects, in drawing order.
+    regions : dict of str to Region
+        Each object's placement region.
+    rng : numpy.random.Generator
+        The initial-condition stream (from `lbmstats_sim.env.ic_seed`).
+    clearance : float
+        Minimum gap between footprint circles, m.
+    range_factor : float
+        Widening of every region (`Region.widened`).
+    max_tries : int
+        Whole-configuration restarts before giving up.
+    avoid : list of (numpy.ndarray, float) or None
+        Extra circles (xy, radius) to keep clear of.
+
+    Returns
+    -------
+    dict of str to (numpy.ndarray, float)
+        Per object its position (3,) in m and yaw in rad.
     """
     fixed = [(np.asarray(p, float)[:2], r) for p, r in (avoid or [])]
     for _attempt in range(max_tries):
@@ -189,7 +239,20 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (BREAKFAST, KITCHEN, SHELF,
 
 
 def check_vocabulary(scenarios: dict[str, Scenario], vocabulary: tuple[str, ...] = OBJECT_VOCABULARY) -> None:
-    """Raise ValueError unless every scenario object has a vocabulary slot and each name is one spec."""
+    """Check that every scenario object has an observation slot and each name is one object.
+
+    Parameters
+    ----------
+    scenarios : dict of str to Scenario
+        The scenarios.
+    vocabulary : tuple of str
+        The object slots of the observation layout.
+
+    Raises
+    ------
+    ValueError
+        An object without a slot, or two different objects of one name.
+    """
     seen: dict[str, ObjectSpec] = {}
     for sc in scenarios.values():
         for o in sc.objects:

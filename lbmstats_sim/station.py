@@ -73,7 +73,20 @@ class StationLook:
 
 
 def lookat_quat(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Quaternion of a MuJoCo camera at `eye` looking at `target` (camera looks along -z, y up)."""
+    """Quaternion of a MuJoCo camera at `eye` looking at `target` (camera looks along -z, y up).
+
+    Parameters
+    ----------
+    eye : numpy.ndarray
+        Camera position (3,), m.
+    target : numpy.ndarray
+        The point looked at (3,), m.
+
+    Returns
+    -------
+    numpy.ndarray
+        (4,), (w, x, y, z).
+    """
     eye, target = np.asarray(eye, float), np.asarray(target, float)
     z = eye - target
     z /= np.linalg.norm(z)
@@ -161,8 +174,19 @@ def build_station(look: StationLook | None = None,
                   menagerie: str | os.PathLike | Fr3Meshes | None = None) -> mujoco.MjSpec:
     """MjSpec of the empty station (arms, table, cameras, lights); scenarios add their objects.
 
-    `menagerie`: optional mujoco_menagerie checkout (or already loaded meshes) whose FR3 link meshes are
-    added as visual-only geoms (lbmstats_sim.menagerie); physics is the same with or without them."""
+    Parameters
+    ----------
+    look : StationLook or None
+        Lights, colours, textures and cameras (a condition's visual perturbation); default nominal.
+    menagerie : str or os.PathLike or Fr3Meshes or None
+        A mujoco_menagerie checkout (or loaded meshes) whose FR3 link meshes are added as
+        visual-only geoms; physics is the same with or without them.
+
+    Returns
+    -------
+    mujoco.MjSpec
+        The station spec.
+    """
     look = look or StationLook()
     spec = mujoco.MjSpec()
     spec.modelname = "lbmstats_station"

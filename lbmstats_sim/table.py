@@ -25,7 +25,19 @@ PRED_COLUMNS = ["policy", "task", "condition", "trial", "step", "milestones_now"
 
 
 def finalize(df: pd.DataFrame) -> pd.DataFrame:
-    """Column order (schema first) and dtypes of the rollout table."""
+    """Column order (schema first) and dtypes of the rollout table.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Rows as the backends build them.
+
+    Returns
+    -------
+    pandas.DataFrame
+        A copy with ORDER's columns first, int64 trial/seed, bool success and UTC started_at
+        (an empty frame unchanged).
+    """
     if df.empty:
         return df
     df = df.copy()
@@ -42,7 +54,15 @@ def finalize(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def write_predicates(df: pd.DataFrame, path: Path) -> None:
-    """Sidecar of per-step milestone truth values (list<bool> in task milestone order), atomic."""
+    """Write the sidecar of per-step milestone truth values (list<bool> in task milestone order), atomically.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Columns policy, task, condition, trial, step, milestones_now.
+    path : Path
+        The sidecar file (see `predicates_path`).
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -55,6 +75,17 @@ def write_predicates(df: pd.DataFrame, path: Path) -> None:
 
 
 def predicates_path(out: str | os.PathLike) -> Path:
-    """Sidecar path of the per-step predicate table for a rollout table path."""
+    """Sidecar path of the per-step predicate table for a rollout table path.
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        The rollout table's path.
+
+    Returns
+    -------
+    Path
+        ``<stem>.predicates.parquet`` next to it.
+    """
     p = Path(out)
     return p.with_name(p.stem + ".predicates.parquet")

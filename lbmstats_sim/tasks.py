@@ -183,7 +183,23 @@ TASKS: dict[str, Task] = {t.name: t for t in (
 
 
 def get_task(name: str) -> Task:
-    """Task by name, with a one-line error listing the known tasks."""
+    """Task by name.
+
+    Parameters
+    ----------
+    name : str
+        A key of TASKS.
+
+    Returns
+    -------
+    Task
+        The task.
+
+    Raises
+    ------
+    ValueError
+        One line listing the known tasks.
+    """
     try:
         return TASKS[name]
     except KeyError:
@@ -191,7 +207,23 @@ def get_task(name: str) -> Task:
 
 
 def task_of_instruction(instruction: str) -> Task:
-    """The task whose instruction or paraphrase is exactly `instruction` (used by scripted policies)."""
+    """The task whose instruction or paraphrase is exactly `instruction` (used by scripted policies).
+
+    Parameters
+    ----------
+    instruction : str
+        An episode's instruction.
+
+    Returns
+    -------
+    Task
+        The first task of TASKS that has it.
+
+    Raises
+    ------
+    ValueError
+        No task has the instruction.
+    """
     for t in TASKS.values():
         if instruction == t.instruction or instruction in t.paraphrases:
             return t

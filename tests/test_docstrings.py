@@ -50,6 +50,36 @@ MODULES: tuple[str, ...] = (
     "lbmstats.io.lbm_eval",
     "lbmstats.io.lerobot",
     "lbmstats.io.table",
+    # the simulator (needs mujoco and gymnasium)
+    "lbmstats_sim",
+    "lbmstats_sim.backends",
+    "lbmstats_sim.backends.adapters",
+    "lbmstats_sim.backends.aloha",
+    "lbmstats_sim.backends.examples",
+    "lbmstats_sim.backends.gymnasium",
+    "lbmstats_sim.backends.station",
+    "lbmstats_sim.campaign",
+    "lbmstats_sim.chunks",
+    "lbmstats_sim.cli",
+    "lbmstats_sim.conditions",
+    "lbmstats_sim.demos",
+    "lbmstats_sim.env",
+    "lbmstats_sim.executors",
+    "lbmstats_sim.expert",
+    "lbmstats_sim.ik",
+    "lbmstats_sim.menagerie",
+    "lbmstats_sim.objects",
+    "lbmstats_sim.policy",
+    "lbmstats_sim.predicates",
+    "lbmstats_sim.render",
+    "lbmstats_sim.resume",
+    "lbmstats_sim.rollout",
+    "lbmstats_sim.rotations",
+    "lbmstats_sim.scenarios",
+    "lbmstats_sim.station",
+    "lbmstats_sim.table",
+    "lbmstats_sim.tasks",
+    "lbmstats_sim.validation",
 )  # lbmstats._lai_dp is documented too, but its one function is numba-compiled (not a Python function)
 
 
@@ -82,9 +112,11 @@ def _public_callables(module_name: str) -> Iterator[tuple[str, Callable[..., Any
     module = importlib.import_module(module_name)
     commands = _typer_commands(module)
     for name, obj in vars(module).items():
-        if name.startswith("_") or getattr(obj, "__module__", None) != module_name or obj in commands:
+        if name.startswith("_") or getattr(obj, "__module__", None) != module_name:
             continue
         if inspect.isfunction(obj):
+            if obj in commands:
+                continue  # a typer command: documented by its options' help (module docstring)
             yield f"{module_name}.{name}", obj
         elif inspect.isclass(obj):
             for attr, member in vars(obj).items():

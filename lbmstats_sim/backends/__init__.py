@@ -35,13 +35,52 @@ class Backend(Protocol):
     """Columns that must be equal between executors and reruns (no wall-clock values)."""
 
     def check(self, tasks: Sequence[str], conditions: Sequence[str]) -> None:
-        """Raise ValueError with a one-line reason naming the bad task/condition/option."""
+        """Refuse tasks, conditions or options the backend cannot run, before any episode.
+
+        Parameters
+        ----------
+        tasks : sequence of str
+            The campaign's tasks (backend-specific names).
+        conditions : sequence of str
+            The campaign's condition labels.
+
+        Raises
+        ------
+        ValueError
+            One line naming the bad task, condition or option.
+        """
 
     def config_hash(self, task: str, condition: str, policy: str, factory: PolicyFactory) -> str:
-        """Short hash of everything that defines the rollout distribution (not the trial)."""
+        """Short hash of everything that defines the rollout distribution (not the trial).
+
+        Parameters
+        ----------
+        task, condition : str
+            The rollout's task and condition.
+        policy : str
+            The policy label.
+        factory : PolicyFactory
+            The zero-argument policy factory (its repr enters the hash).
+
+        Returns
+        -------
+        str
+            16 hex digits; rows with equal hashes come from the same rollout distribution per trial seed.
+        """
 
     def make_env(self, task: str, condition: str) -> Any:
-        """The environment of one (task, condition); reused for all trials of a chunk."""
+        """The environment of one (task, condition); reused for all trials of a chunk.
+
+        Parameters
+        ----------
+        task, condition : str
+            The (task, condition) whose trials the env runs; reused for all trials of a chunk.
+
+        Returns
+        -------
+        Any
+            The environment (closed by `close_env`).
+        """
 
     def run_episode(self, env: Any, policy: Policy, *, task: str, condition: str, policy_name: str, trial: int,
                     seed: int, cfg_hash: str, record_predicates: bool = False,
@@ -49,21 +88,92 @@ class Backend(Protocol):
         """One episode on trial seed `seed` -> (row, per-step milestone values or None).
 
         Never raises for a failing episode (policy error, action outside the action space, env
-        error): the row then has status = infra_failure and the reason in `error`."""
+        error): the row then has status = infra_failure and the reason in `error`.
+
+        Parameters
+        ----------
+        env : Any
+            An environment from `make_env`.
+        policy : Policy
+            The policy; reset with (instruction, seed) before the episode.
+        task, condition : str
+            The episode's task and condition.
+        policy_name : str
+            The policy label of the row.
+        trial : int
+            Trial index; rows of different policies with equal (condition, task, trial) are a pair.
+        seed : int
+            The trial seed: the initial condition (and the condition's perturbation) is a function of it alone.
+        cfg_hash : str
+            The `config_hash` of (task, condition, policy), stored in the row.
+        record_predicates : bool
+            Also return the milestone predicates' value at every control step.
+
+        Returns
+        -------
+        row : dict
+            One rollout-table row (lbmstats.schema columns and the backend's extras).
+        predicates : list of list of bool or None
+            Per control step, the value of each milestone predicate; None unless `record_predicates`
+            (or the episode failed).
+        """
 
     def failure_row(self, task: str, condition: str, *, policy_name: str, trial: int, seed: int, cfg_hash: str,
                     error: str) -> dict[str, Any]:
-        """An infra_failure row for a trial that could not run (no env needed)."""
+        """An infra_failure row for a trial that could not run (no env needed).
+
+        Parameters
+        ----------
+        task, condition : str
+            The trial's task and condition.
+        policy_name : str
+            The policy label of the row.
+        trial, seed : int
+            Trial index and trial seed.
+        cfg_hash : str
+            The rollout configuration's hash.
+        error : str
+            The reason, stored in the row's `error` column.
+
+        Returns
+        -------
+        dict
+            A row with status = infra_failure, success False and NaN outcomes (no env needed).
+        """
 
     def close_env(self, env: Any) -> None:
-        """Release the environment."""
+        """Release the environment.
+
+        Parameters
+        ----------
+        env : Any
+            An environment from `make_env`.
+        """
 
 
 BACKENDS = ("station", "gymnasium")
 
 
 def get_backend(name: str, **options: Any) -> Backend:
-    """Backend by name with its options (see StationBackend / GymnasiumBackend)."""
+    """Backend by name with its options (see StationBackend / GymnasiumBackend).
+
+    Parameters
+    ----------
+    name : str
+        "station" or "gymnasium".
+    **options
+        Keyword arguments of the backend's constructor.
+
+    Returns
+    -------
+    Backend
+        The backend.
+
+    Raises
+    ------
+    ValueError
+        Unknown backend name.
+    """
     if name == "station":
         from .station import StationBackend
 

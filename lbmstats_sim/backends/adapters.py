@@ -33,7 +33,20 @@ def lerobot_batch(obs: Any, instruction: str) -> dict[str, Any]:
 
     agent_pos -> observation.state, environment_state / env_state -> observation.environment_state,
     pixels (array) -> observation.image, pixels {cam: array} -> observation.images.<cam>, a plain
-    array observation -> observation.state, other keys -> observation.<key>; task -> [instruction]."""
+    array observation -> observation.state, other keys -> observation.<key>; task -> [instruction].
+
+    Parameters
+    ----------
+    obs : Any
+        A Gymnasium observation (a dict or an array).
+    instruction : str
+        The episode's instruction.
+
+    Returns
+    -------
+    dict
+        The batch: float32 arrays of shape (1, ...), images via `_image`, and ``task`` = [instruction].
+    """
     out: dict[str, Any] = {}
     if not isinstance(obs, Mapping):
         out["observation.state"] = np.asarray(obs, np.float32)[None]
@@ -85,6 +98,15 @@ class SelectActionAdapter:
         return torch
 
     def reset(self, instruction: str, seed: int) -> None:
+        """Start an episode: keep the instruction, reset the wrapped policy and seed torch with `seed`.
+
+        Parameters
+        ----------
+        instruction : str
+            The episode's language instruction (names the task).
+        seed : int
+            The trial seed; the policy's own randomness in this episode is a function of it alone.
+        """
         self.instruction = instruction
         if callable(getattr(self.policy, "reset", None)):
             self.policy.reset()
@@ -93,6 +115,23 @@ class SelectActionAdapter:
             torch.manual_seed(int(seed))
 
     def act(self, obs: Any) -> np.ndarray:
+        """The wrapped policy's `select_action` on the batched observation, unbatched.
+
+        Parameters
+        ----------
+        obs : Any
+            The current Gymnasium observation.
+
+        Returns
+        -------
+        numpy.ndarray
+            The action of shape (action_dim,).
+
+        Raises
+        ------
+        ValueError
+            `select_action` did not return a batch of one.
+        """
         batch = self.to_batch(obs, self.instruction)
         torch = self._torch()
         if torch is not None:

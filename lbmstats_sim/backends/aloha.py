@@ -70,6 +70,22 @@ class AlohaState(gym.Env):
         return obs
 
     def reset(self, *, seed=None, options=None):
+        """Reset gym-aloha's task on `seed` (object poses are a function of the seed).
+
+        Parameters
+        ----------
+        seed : int or None
+            The trial seed.
+        options : dict or None
+            Ignored (Gymnasium API).
+
+        Returns
+        -------
+        obs : dict
+            The state observation (``agent_pos``, ``env_state``, and ``pixels`` when cameras are rendered).
+        info : dict
+            ``is_success``, one bool per reward stage, and ``reward_stage``.
+        """
         super().reset(seed=seed)
         self.inner.reset(seed=seed)  # gym-aloha's reset: seeds the task, samples object poses from the seed
         return self._obs(self.inner._env.task.get_observation(self.inner._env.physics)), self._info(0.0)
@@ -82,6 +98,26 @@ class AlohaState(gym.Env):
         return info
 
     def step(self, action):
+        """One control step of gym-aloha's env.
+
+        Parameters
+        ----------
+        action : array_like
+            The 14 joint targets of both arms.
+
+        Returns
+        -------
+        obs : dict
+            The state observation.
+        reward : float
+            gym-aloha's staged reward (4 = task done).
+        terminated : bool
+            True on success (reward 4).
+        truncated : bool
+            Always False (the TimeLimit wrapper truncates).
+        info : dict
+            ``is_success``, one bool per reward stage (the milestones), and ``reward_stage``.
+        """
         ts = self.inner._env.step(np.asarray(action, np.float32))
         reward = float(ts.reward or 0.0)
         success = reward == 4
@@ -92,12 +128,34 @@ class AlohaState(gym.Env):
 
 
 def transfer_cube(**kwargs) -> gym.Env:
-    """ALOHA transfer-cube (right arm picks the cube, hands it to the left), state observation."""
+    """ALOHA transfer-cube (right arm picks the cube, hands it to the left), state observation.
+
+    Parameters
+    ----------
+    **kwargs
+        Keyword arguments of `AlohaState`.
+
+    Returns
+    -------
+    gymnasium.Env
+        The env, limited to MAX_STEPS steps.
+    """
     return gym.wrappers.TimeLimit(AlohaState("transfer_cube", **kwargs), MAX_STEPS)
 
 
 def insertion(**kwargs) -> gym.Env:
-    """ALOHA insertion (peg into socket, both arms), state observation."""
+    """ALOHA insertion (peg into socket, both arms), state observation.
+
+    Parameters
+    ----------
+    **kwargs
+        Keyword arguments of `AlohaState`.
+
+    Returns
+    -------
+    gymnasium.Env
+        The env, limited to MAX_STEPS steps.
+    """
     return gym.wrappers.TimeLimit(AlohaState("insertion", **kwargs), MAX_STEPS)
 
 
@@ -105,9 +163,30 @@ class Hold:
     """Baseline: hold the start pose (the first observed joint positions)."""
 
     def reset(self, instruction: str, seed: int) -> None:
+        """Start an episode: forget the held pose.
+
+        Parameters
+        ----------
+        instruction : str
+            The episode's language instruction (names the task).
+        seed : int
+            The trial seed; the policy's own randomness in this episode is a function of it alone.
+        """
         self.q0 = None
 
     def act(self, obs) -> np.ndarray:
+        """Hold the first observed joint positions (clipped to [-1, 1]) for the whole episode.
+
+        Parameters
+        ----------
+        obs : dict
+            The current observation.
+
+        Returns
+        -------
+        numpy.ndarray
+            The 14 joint targets.
+        """
         if self.q0 is None:
             self.q0 = np.clip(np.asarray(obs["agent_pos"], np.float32), -1, 1)
         return self.q0
@@ -117,17 +196,40 @@ class Wiggle(Hold):
     """Baseline: the start pose plus seeded Gaussian noise (std 0.1) on every joint target."""
 
     def reset(self, instruction: str, seed: int) -> None:
+        """Start an episode: forget the held pose and seed the noise stream with `seed`.
+
+        Parameters
+        ----------
+        instruction : str
+            The episode's language instruction (names the task).
+        seed : int
+            The trial seed; the policy's own randomness in this episode is a function of it alone.
+        """
         super().reset(instruction, seed)
         self.rng = np.random.default_rng([int(seed), 3])
 
     def act(self, obs) -> np.ndarray:
+        """The held pose plus seeded Gaussian noise (sd 0.1), clipped to [-1, 1].
+
+        Parameters
+        ----------
+        obs : dict
+            The current observation.
+
+        Returns
+        -------
+        numpy.ndarray
+            The 14 joint targets, float32.
+        """
         q = super().act(obs)
         return np.clip(q + self.rng.normal(0, 0.1, q.shape), -1, 1).astype(np.float32)
 
 
 def hold() -> Hold:
+    """Policy factory: a `Hold` baseline."""
     return Hold()
 
 
 def wiggle() -> Wiggle:
+    """Policy factory: a `Wiggle` (a seeded random baseline)."""
     return Wiggle()

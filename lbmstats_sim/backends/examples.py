@@ -17,7 +17,22 @@ UPRIGHT_RAD = 0.2
 
 
 def pendulum_upright(env, obs, info) -> bool:
-    """Success function `(env, obs, info) -> bool`: |pole angle| <= 0.2 rad (obs[1])."""
+    """Success function `(env, obs, info) -> bool`: |pole angle| <= 0.2 rad (obs[1]).
+
+    Parameters
+    ----------
+    env : Any
+        The environment (unused).
+    obs : array_like
+        The InvertedPendulum observation (cart position, pole angle in rad, velocities).
+    info : dict
+        The step's info (unused).
+
+    Returns
+    -------
+    bool
+        Whether the pole is upright within 0.2 rad.
+    """
     return bool(abs(float(np.asarray(obs).reshape(-1)[1])) <= UPRIGHT_RAD)
 
 
@@ -29,9 +44,30 @@ class PendulumPD:
         self.noise, self.gains = float(noise), gains
 
     def reset(self, instruction: str, seed: int) -> None:
+        """Start an episode: the actuation noise stream is seeded by `seed`.
+
+        Parameters
+        ----------
+        instruction : str
+            The episode's language instruction (names the task).
+        seed : int
+            The trial seed; the policy's own randomness in this episode is a function of it alone.
+        """
         self.rng = np.random.default_rng([int(seed), 7])
 
     def act(self, obs) -> np.ndarray:
+        """PD control of pole angle and cart position, plus seeded Gaussian noise, clipped to [-3, 3].
+
+        Parameters
+        ----------
+        obs : array_like
+            The current observation.
+
+        Returns
+        -------
+        numpy.ndarray
+            The force command, float32 of shape (1,).
+        """
         x, th, v, w = (float(t) for t in np.asarray(obs).reshape(-1)[:4])
         kp, kd, kx, kv = self.gains
         u = kp * th + kd * w + kx * x + kv * v

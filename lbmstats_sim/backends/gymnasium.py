@@ -63,7 +63,24 @@ def read_info(info: Mapping[str, Any] | None, key: str, vector: bool) -> tuple[b
 
     Vector forms: `final_info` as a dict of batched arrays with `_key` masks (Gymnasium >= 1.0,
     same-step autoreset) or as a sequence of per-env dicts (Gymnasium < 1.0 / gym); otherwise the
-    batched `info[key]` with its `_key` mask. Env 0 is read (num_envs == 1)."""
+    batched `info[key]` with its `_key` mask. Env 0 is read (num_envs == 1).
+
+    Parameters
+    ----------
+    info : mapping or None
+        The info of a reset or step.
+    key : str
+        The info key (the success key or a milestone key).
+    vector : bool
+        Whether the env is a vector env.
+
+    Returns
+    -------
+    present : bool
+        Whether the info carries the key for env 0 (absent and masked out are both False).
+    value : Any
+        Its value, or None when absent.
+    """
     if not info:
         return False, None
     if not vector:
@@ -86,7 +103,27 @@ def read_info(info: Mapping[str, Any] | None, key: str, vector: bool) -> tuple[b
 
 
 def conform_action(space: Any, action: Any, step: int) -> Any:
-    """The action as the space's dtype, or ActionOutsideSpace naming the step, index and bounds."""
+    """The action as the space's dtype, checked against the action space.
+
+    Parameters
+    ----------
+    space : gymnasium.Space
+        The env's action space (Box and Discrete are checked element-wise, others by `contains`).
+    action : Any
+        The policy's action.
+    step : int
+        The control step, for the error message.
+
+    Returns
+    -------
+    Any
+        The action cast to the space's dtype (an int64 for Discrete).
+
+    Raises
+    ------
+    ActionOutsideSpace
+        Wrong shape, a non-finite value, or a value outside the bounds, naming the step, index and bounds.
+    """
     import gymnasium as gym
 
     if isinstance(space, gym.spaces.Box):
@@ -178,6 +215,23 @@ class GymnasiumBackend:
         return obj if callable(obj) else None  # else Gymnasium's module:EnvId form
 
     def make_env(self, task: str, condition: str) -> Any:
+        """The env of `task` (a factory, or `gym.make` of the id) with the condition's kwargs.
+
+        Parameters
+        ----------
+        task, condition : str
+            The (task, condition) whose trials the env runs; reused for all trials of a chunk.
+
+        Returns
+        -------
+        Any
+            The environment (closed by `close_env`).
+
+        Raises
+        ------
+        ValueError
+            The env cannot be made, or a factory returns an object without reset()/step().
+        """
         import gymnasium as gym
 
         kwargs = self._kwargs(condition)
@@ -240,7 +294,21 @@ class GymnasiumBackend:
     # ------------------------------------------------------------------ Backend protocol
     def check(self, tasks: Sequence[str], conditions: Sequence[str]) -> None:
         """Build each env once (seeded probe: reset(seed=0) and one sampled action) to refuse an
-        unknown env id, a missing episode limit, or an env that gives no success key."""
+        unknown env id, a missing episode limit, a vector env with num_envs > 1, or an env that gives
+        no success key.
+
+        Parameters
+        ----------
+        tasks : sequence of str
+            The campaign's tasks (backend-specific names).
+        conditions : sequence of str
+            The campaign's condition labels.
+
+        Raises
+        ------
+        ValueError
+            One line naming the bad task, condition or option.
+        """
         if self.success_at not in ("any", "final"):
             raise ValueError(f"success_at must be 'any' or 'final', got {self.success_at!r}")
         if self.max_steps is not None and int(self.max_steps) < 1:
@@ -282,6 +350,22 @@ class GymnasiumBackend:
                              "function with --success module:callable")
 
     def config_hash(self, task: str, condition: str, policy: str, factory: PolicyFactory) -> str:
+        """SHA-256 of the env spec, condition kwargs, success rule, milestones, limit, policy and package versions.
+
+        Parameters
+        ----------
+        task, condition : str
+            The rollout's task and condition.
+        policy : str
+            The policy label.
+        factory : PolicyFactory
+            The zero-argument policy factory (its repr enters the hash).
+
+        Returns
+        -------
+        str
+            16 hex digits; rows with equal hashes come from the same rollout distribution per trial seed.
+        """
         import gymnasium as gym
 
         payload = json.dumps({
@@ -312,6 +396,26 @@ class GymnasiumBackend:
 
     def failure_row(self, task: str, condition: str, *, policy_name: str, trial: int, seed: int, cfg_hash: str,
                     error: str) -> dict[str, Any]:
+        """An infra_failure row (NaN outcomes, no milestones reached) for a trial that could not run.
+
+        Parameters
+        ----------
+        task, condition : str
+            The trial's task and condition.
+        policy_name : str
+            The policy label of the row.
+        trial, seed : int
+            Trial index and trial seed.
+        cfg_hash : str
+            The rollout configuration's hash.
+        error : str
+            The reason, stored in the row's `error` column.
+
+        Returns
+        -------
+        dict
+            A row with status = infra_failure, success False and NaN outcomes (no env needed).
+        """
         row = self._base_row(task, condition, policy_name, trial, seed, cfg_hash)
         nan = float("nan")
         row.update({"success": False, "status": "infra_failure", "duration_s": nan, "time_to_success_s": nan,
@@ -325,6 +429,38 @@ class GymnasiumBackend:
     def run_episode(self, env: Any, policy: Policy, *, task: str, condition: str, policy_name: str, trial: int,
                     seed: int, cfg_hash: str, record_predicates: bool = False,
                     ) -> tuple[dict[str, Any], list[list[bool]] | None]:
+        """One episode after `env.reset(seed=seed)` -> (row, per-step milestone values or None).
+
+        Never raises for a failing episode (policy error, action outside the action space, env
+        error): the row then has status = infra_failure and the reason in `error`.
+
+        Parameters
+        ----------
+        env : Any
+            An environment from `make_env`.
+        policy : Policy
+            The policy; reset with (instruction, seed) before the episode.
+        task, condition : str
+            The episode's task and condition.
+        policy_name : str
+            The policy label of the row.
+        trial : int
+            Trial index; rows of different policies with equal (condition, task, trial) are a pair.
+        seed : int
+            The trial seed: the initial condition (and the condition's perturbation) is a function of it alone.
+        cfg_hash : str
+            The `config_hash` of (task, condition, policy), stored in the row.
+        record_predicates : bool
+            Also return the milestone predicates' value at every control step.
+
+        Returns
+        -------
+        row : dict
+            One rollout-table row (lbmstats.schema columns and the backend's extras).
+        predicates : list of list of bool or None
+            Per control step, the value of each milestone predicate; None unless `record_predicates`
+            (or the episode failed).
+        """
         t0 = time.perf_counter()
         row = self._base_row(task, condition, policy_name, trial, seed, cfg_hash)
         preds: list[list[bool]] | None = [] if (record_predicates and self.milestone_keys) else None
@@ -401,6 +537,13 @@ class GymnasiumBackend:
         return out
 
     def close_env(self, env: Any) -> None:
+        """Close the env.
+
+        Parameters
+        ----------
+        env : Any
+            An environment from `make_env`.
+        """
         env.close()
 
 
