@@ -60,7 +60,21 @@ class Checkpoint:
 
 
 def save_checkpoint(ckpt: Checkpoint, path: str | os.PathLike[str]) -> Path:
-    """Write `ckpt` atomically to `path` (safetensors)."""
+    """Write `ckpt` atomically to `path` (safetensors: weights, normalisers, language cache; config
+    and provenance in the metadata, with this code's format, version and observation layout).
+
+    Parameters
+    ----------
+    ckpt : Checkpoint
+        The trained policy.
+    path : str or os.PathLike
+        The checkpoint file.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
     path = Path(path)
     sources = sorted(ckpt.normalizers)
     tensors: dict[str, torch.Tensor] = {
@@ -87,7 +101,22 @@ def save_checkpoint(ckpt: Checkpoint, path: str | os.PathLike[str]) -> Path:
 
 
 def check_layout(path: Path, layout: int, objects_dim: int) -> None:
-    """ValueError (one line: file, layout, what to do) for a checkpoint whose objects vector is of another layout."""
+    """Refuse a checkpoint whose objects vector is of another observation layout.
+
+    Parameters
+    ----------
+    path : Path
+        The checkpoint, for the message.
+    layout : int
+        The observation layout it was trained on.
+    objects_dim : int
+        Width of its objects input (0: trained without objects, accepted on any layout).
+
+    Raises
+    ------
+    ValueError
+        One line: file, layout, what to do.
+    """
     if layout != OBS_LAYOUT_VERSION and objects_dim > 0:
         raise ValueError(
             f"{path}: checkpoint trained on observation layout {layout} ({describe_layout(objects_dim)}); "
@@ -97,11 +126,24 @@ def check_layout(path: Path, layout: int, objects_dim: int) -> None:
 
 
 def check_task_version(path: Path, info: dict[str, Any]) -> None:
-    """ValueError (one line) for a checkpoint trained on demonstrations of another task-definition version.
+    """Refuse a checkpoint trained on demonstrations of another task-definition version.
 
     Its demonstrations were recorded and filtered under other success rules (task version 1 let a
     knocked-over mug count as placed), so it must be retrained. A checkpoint that records no version
-    (trained without lbmstats_sim installed) is accepted."""
+    (trained without lbmstats_sim installed) is accepted, as is any when lbmstats_sim is missing.
+
+    Parameters
+    ----------
+    path : Path
+        The checkpoint, for the message.
+    info : dict
+        The checkpoint's info (its ``task_version``).
+
+    Raises
+    ------
+    ValueError
+        One line naming the recorded and the current version.
+    """
     recorded = info.get("task_version")
     if recorded is None:
         return
@@ -116,7 +158,23 @@ def check_task_version(path: Path, info: dict[str, Any]) -> None:
 
 
 def load_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
-    """Read a checkpoint; ValueError (one line) if it is missing, foreign or of a newer version."""
+    """Read a checkpoint written by `save_checkpoint`, every metadata field checked.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The checkpoint file.
+
+    Returns
+    -------
+    Checkpoint
+        Config, weights, per-source normalisers, language cache and info.
+
+    Raises
+    ------
+    ValueError
+        One line if it is missing, foreign, malformed, of another version or observation layout.
+    """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: checkpoint file not found")
@@ -198,8 +256,23 @@ def _json_of(meta: dict[str, Any], key: str, kind: type) -> Any:
 
 
 def config_from_json(text: Any) -> PolicyConfig:
-    """A PolicyConfig from checkpoint JSON, every field checked against its type (ints positive
-    where a size, objects_dim >= 0, floats finite); ValueError (one line) otherwise."""
+    """A PolicyConfig from checkpoint JSON, every field checked against its type.
+
+    Parameters
+    ----------
+    text : Any
+        The metadata's config (must be a JSON object as text).
+
+    Returns
+    -------
+    PolicyConfig
+        The config (ints positive where a size, objects_dim >= 0, floats finite and >= 0).
+
+    Raises
+    ------
+    ValueError
+        One line: not text, not JSON, an unknown field, or a field of the wrong type or range.
+    """
     import dataclasses
     import math
 

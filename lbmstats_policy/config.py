@@ -61,10 +61,28 @@ class PolicyConfig:
         return self.proprio_dim + self.objects_dim
 
     def to_json(self) -> str:
+        """The config as JSON text (sorted keys), as stored in a checkpoint."""
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
 
     @classmethod
     def from_json(cls, text: str) -> "PolicyConfig":
+        """The config of JSON text from `to_json` (no type checks: see `checkpoint.config_from_json`).
+
+        Parameters
+        ----------
+        text : str
+            JSON object text.
+
+        Returns
+        -------
+        PolicyConfig
+            The config.
+
+        Raises
+        ------
+        ValueError
+            Unknown fields.
+        """
         raw = json.loads(text)
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(raw) - known

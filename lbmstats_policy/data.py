@@ -51,9 +51,21 @@ class EpisodeLike(Protocol):
 
 
 def first_motion_index(proprio: np.ndarray, pos_m: float = MOTION_POS_M, rot_deg: float = MOTION_ROT_DEG) -> int:
-    """First step at which either gripper is ≥ pos_m from, or rotated ≥ rot_deg from, its start pose.
+    """First step at which either gripper is >= pos_m from, or rotated >= rot_deg from, its start pose.
 
-    Returns len(proprio) if that never happens (a demonstration without motion).
+    Parameters
+    ----------
+    proprio : numpy.ndarray
+        (T, 29) proprio of one episode.
+    pos_m : float
+        Distance threshold, m.
+    rot_deg : float
+        Rotation threshold (geodesic angle), degrees.
+
+    Returns
+    -------
+    int
+        The step index, or T if that never happens (a demonstration without motion).
     """
     moved = np.zeros(len(proprio), dtype=bool)
     for pos, rot in ((LEFT_POS, LEFT_ROT), (RIGHT_POS, RIGHT_ROT)):
@@ -66,7 +78,25 @@ def first_motion_index(proprio: np.ndarray, pos_m: float = MOTION_POS_M, rot_deg
 
 
 def episode_state(ep: EpisodeLike, use_objects: bool) -> np.ndarray:
-    """(T, S) state of an episode: proprio, plus the privileged objects vector if `use_objects`."""
+    """(T, S) state of an episode: proprio, plus the privileged objects vector if `use_objects`.
+
+    Parameters
+    ----------
+    ep : EpisodeLike
+        The episode.
+    use_objects : bool
+        Append obs["objects"].
+
+    Returns
+    -------
+    numpy.ndarray
+        float32 (T, 29) or (T, 29 + OBJECTS_DIM).
+
+    Raises
+    ------
+    ValueError
+        `use_objects` and the episode has no objects observation.
+    """
     parts = [np.asarray(ep.obs["proprio"], dtype=np.float32)]
     if use_objects:
         if "objects" not in ep.obs:
@@ -76,7 +106,22 @@ def episode_state(ep: EpisodeLike, use_objects: bool) -> np.ndarray:
 
 
 def window_indices(t_idx: np.ndarray, length: int, offsets: np.ndarray) -> np.ndarray:
-    """Frame indices t + offsets clamped to [0, length-1] (edge padding)."""
+    """Frame indices t + offsets clamped to [0, length-1] (edge padding).
+
+    Parameters
+    ----------
+    t_idx : numpy.ndarray
+        (N,) window anchor steps.
+    length : int
+        Episode length T.
+    offsets : numpy.ndarray
+        (K,) offsets from the anchor.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, K) indices.
+    """
     return np.clip(t_idx[:, None] + offsets[None, :], 0, length - 1)
 
 
@@ -123,7 +168,37 @@ def cut_windows(
     low_motion_filter: bool = True,
     only_success: bool = True,
 ) -> SourceWindows:
-    """Cut one source's episodes into (observation window, action chunk) samples, un-normalised."""
+    """Cut one source's episodes into (observation window, action chunk) samples, un-normalised.
+
+    Parameters
+    ----------
+    name : str
+        The source (a task, by default).
+    episodes : sequence of EpisodeLike
+        The source's demonstration episodes.
+    horizon : int
+        Actions per chunk.
+    n_obs_steps : int
+        Observation steps per window.
+    use_objects : bool
+        Append the privileged objects vector to the state.
+    cameras : sequence of str
+        Cameras whose images go with each window (none: state only).
+    low_motion_filter : bool
+        Drop each episode's steps before the first motion (`first_motion_index`).
+    only_success : bool
+        Train on successful episodes only.
+
+    Returns
+    -------
+    SourceWindows
+        state (N, n_obs, S), action (N, horizon, 20), instruction index and frames per sample.
+
+    Raises
+    ------
+    ValueError
+        No (successful) episodes, or actions and state of mismatched shapes.
+    """
     eps = [e for e in episodes if e.success or not only_success]
     if not eps:
         raise ValueError(f"source {name!r}: no {'successful ' if only_success else ''}episodes to train on")
@@ -176,7 +251,18 @@ def fit_normalizers(windows: Sequence[SourceWindows]) -> SourceNormalizers:
     """One action and one state normaliser fitted on the pooled samples of `windows`.
 
     Rotation dims (rot6d) and object presence bits pass through untouched (see
-    `lbmstats.action_observation.objects_passthrough_mask`)."""
+    `lbmstats.action_observation.objects_passthrough_mask`).
+
+    Parameters
+    ----------
+    windows : sequence of SourceWindows
+        One source's windows ("per-source"), or all sources' ("station").
+
+    Returns
+    -------
+    SourceNormalizers
+        The fitted action and state normalisers.
+    """
     state = np.concatenate([w.state for w in windows])
     action = np.concatenate([w.action for w in windows])
     s_dim = state.shape[2]
@@ -190,7 +276,20 @@ def fit_normalizers(windows: Sequence[SourceWindows]) -> SourceNormalizers:
 
 
 def normalized_source(w: SourceWindows, normalizers: SourceNormalizers) -> SourceData:
-    """`w` normalised with `normalizers` (its own, or the station-wide ones)."""
+    """`w` normalised with `normalizers` (its own, or the station-wide ones).
+
+    Parameters
+    ----------
+    w : SourceWindows
+        Un-normalised windows.
+    normalizers : SourceNormalizers
+        The normalisers to apply (kept with the source for the checkpoint).
+
+    Returns
+    -------
+    SourceData
+        The normalised samples.
+    """
     return SourceData(
         name=w.name,
         state=normalizers.state.normalize(w.state),
@@ -218,7 +317,31 @@ def build_source(
 ) -> SourceData:
     """Cut one source's episodes into windows and normalise them with this source's own parameters.
 
-    `normalizers` (e.g. from a checkpoint, or station-wide ones) are reused instead of fitted when given.
+    Parameters
+    ----------
+    name : str
+        The source.
+    episodes : sequence of EpisodeLike
+        The source's demonstration episodes.
+    horizon : int
+        Actions per chunk.
+    n_obs_steps : int
+        Observation steps per window.
+    use_objects : bool
+        Append the privileged objects vector to the state.
+    cameras : sequence of str
+        Cameras whose images go with each window (none: state only).
+    low_motion_filter : bool
+        Drop each episode's steps before the first motion (`first_motion_index`).
+    only_success : bool
+        Train on successful episodes only.
+    normalizers : SourceNormalizers or None
+        Reused instead of fitted when given (e.g. from a checkpoint, or station-wide ones).
+
+    Returns
+    -------
+    SourceData
+        The normalised samples.
     """
     w = cut_windows(name, episodes, horizon=horizon, n_obs_steps=n_obs_steps, use_objects=use_objects,
                     cameras=cameras, low_motion_filter=low_motion_filter, only_success=only_success)
@@ -239,7 +362,20 @@ class BalancedSampler:
         self.rng = np.random.default_rng(seed)
 
     def sample(self, batch_size: int) -> dict[str, Any]:
-        """A batch: normalised 'state', 'action', per-sample 'source' index, 'lang' (source, instr) pairs, images."""
+        """A batch: each sample's source drawn with the sampler's weights, then a window uniformly within it.
+
+        Parameters
+        ----------
+        batch_size : int
+            Samples in the batch.
+
+        Returns
+        -------
+        dict
+            ``state`` (B, n_obs, S) and ``action`` (B, horizon, 20), normalised; ``source`` (B,)
+            indices; ``lang`` list of (source, instruction); ``images`` (B, n_obs, n_cam, H, W, 3)
+            uint8 when the sources have frames.
+        """
         src = self.rng.choice(len(self.sources), size=batch_size, p=self.p)
         state, action, lang, imgs = [], [], [], []
         order = []

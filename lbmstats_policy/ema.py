@@ -23,10 +23,18 @@ class EMA:
         self.step = 0
 
     def decay(self) -> float:
+        """The decay of the next update, d_k = min(max_decay, (1+k)/(10+k)) after k updates."""
         return min(self.max_decay, (1 + self.step) / (10 + self.step))
 
     @torch.no_grad()
     def update(self, model: nn.Module) -> None:
+        """One EMA step: θ_ema <- d θ_ema + (1-d) θ; buffers copied.
+
+        Parameters
+        ----------
+        model : torch.nn.Module
+            The model being trained (same architecture as the averaged copy).
+        """
         d = self.decay()
         for pe, p in zip(self.model.parameters(), model.parameters()):
             pe.mul_(d).add_(p.detach(), alpha=1 - d)

@@ -19,6 +19,18 @@ class SpatialSoftmax(nn.Module):
     """Expected (x, y) image coordinate of each channel's softmax map -> (B, 2C)."""
 
     def forward(self, feat: torch.Tensor) -> torch.Tensor:
+        """Expected image coordinates of each channel's softmax attention.
+
+        Parameters
+        ----------
+        feat : torch.Tensor
+            (B, C, H, W) feature maps.
+
+        Returns
+        -------
+        torch.Tensor
+            (B, 2C): the C expected x, then the C expected y, in [-1, 1].
+        """
         b, c, h, w = feat.shape
         attn = F.softmax(feat.flatten(2), dim=-1).view(b, c, h, w)
         ys = torch.linspace(-1, 1, h, device=feat.device)
@@ -42,6 +54,18 @@ class ConvImageEncoder(nn.Module):
         self.proj = nn.Linear(128, out_dim)
 
     def forward(self, img: torch.Tensor) -> torch.Tensor:
+        """Image features of the small conv net (spatial-softmax keypoints, projected).
+
+        Parameters
+        ----------
+        img : torch.Tensor
+            (N, 3, H, W) in [0, 1].
+
+        Returns
+        -------
+        torch.Tensor
+            (N, out_dim).
+        """
         return self.proj(self.pool(self.net(img * 2.0 - 1.0)))
 
 
@@ -64,6 +88,18 @@ class ClipImageEncoder(nn.Module):
         self.register_buffer("std", torch.tensor([0.2686, 0.2613, 0.2758]).view(1, 3, 1, 1), persistent=False)
 
     def forward(self, img: torch.Tensor) -> torch.Tensor:
+        """CLIP vision features (resized, CLIP-normalised, pooled, projected).
+
+        Parameters
+        ----------
+        img : torch.Tensor
+            (N, 3, H, W) in [0, 1].
+
+        Returns
+        -------
+        torch.Tensor
+            (N, out_dim).
+        """
         x = F.interpolate(img, size=(self.res, self.res), mode="bilinear", align_corners=False)
         x = (x - self.mean) / self.std
         return self.proj(self.clip(pixel_values=x).pooler_output)
@@ -93,6 +129,19 @@ class ObsEncoder(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(n_in, d), nn.SiLU(), nn.Linear(d, d))
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The observation conditioning vector: state window, image features (with camera embeddings) and language.
+
+        Parameters
+        ----------
+        obs : dict of str to torch.Tensor
+            ``state`` (B, n_obs, S), ``images`` (B, n_obs, n_cam, 3, H, W) when the encoder uses images,
+            ``lang`` (B, lang_dim) sentence embeddings when it uses language.
+
+        Returns
+        -------
+        torch.Tensor
+            (B, d_model).
+        """
         state = obs["state"]
         b = state.shape[0]
         parts = [state.reshape(b, -1)]

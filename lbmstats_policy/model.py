@@ -28,7 +28,22 @@ from .schedule import cosine_alphas_cumprod
 
 
 def timestep_embedding(t: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
-    """Sinusoidal embedding (B,) -> (B, dim) of integer diffusion steps."""
+    """Sinusoidal embedding of integer diffusion steps (cos half, then sin half).
+
+    Parameters
+    ----------
+    t : torch.Tensor
+        (B,) diffusion steps.
+    dim : int
+        Embedding width (an odd width gets a zero last column).
+    max_period : float
+        Longest period of the frequencies.
+
+    Returns
+    -------
+    torch.Tensor
+        (B, dim) float32.
+    """
     half = dim // 2
     freqs = torch.exp(-math.log(max_period) * torch.arange(half, dtype=torch.float32) / half).to(t.device)
     args = t.float()[:, None] * freqs[None]
@@ -57,6 +72,20 @@ class DiTBlock(nn.Module):
         nn.init.zeros_(self.ada[1].bias)
 
     def forward(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """Self-attention and MLP, each with adaLN-Zero modulation (shift, scale, gate) from `c`.
+
+        Parameters
+        ----------
+        x : torch.Tensor
+            (B, L, d_model) token features.
+        c : torch.Tensor
+            (B, d_model) conditioning vector (diffusion step + observation).
+
+        Returns
+        -------
+        torch.Tensor
+            (B, L, d_model).
+        """
         s1, sc1, g1, s2, sc2, g2 = self.ada(c).chunk(6, dim=-1)
         h = _modulate(self.norm1(x), s1, sc1)
         x = x + g1[:, None] * self.attn(h, h, h, need_weights=False)[0]
@@ -77,6 +106,20 @@ class FinalLayer(nn.Module):
             nn.init.zeros_(lin.bias)
 
     def forward(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """Modulated layer norm and linear projection to the action dimension.
+
+        Parameters
+        ----------
+        x : torch.Tensor
+            (B, L, d_model) token features.
+        c : torch.Tensor
+            (B, d_model) conditioning vector (diffusion step + observation).
+
+        Returns
+        -------
+        torch.Tensor
+            (B, L, action_dim).
+        """
         shift, scale = self.ada(c).chunk(2, dim=-1)
         return self.out(_modulate(self.norm(x), shift, scale))
 
@@ -102,11 +145,37 @@ class DiTNoisePredictor(nn.Module):
         self.register_buffer("alphas_cumprod", ab, persistent=False)
 
     def condition(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Observation part of the conditioning vector (computed once per replanning)."""
+        """Observation part of the conditioning vector (computed once per replanning).
+
+        Parameters
+        ----------
+        obs : dict of str to torch.Tensor
+            Network observations (see `ObsEncoder.forward`).
+
+        Returns
+        -------
+        torch.Tensor
+            (B, d_model).
+        """
         return self.obs_encoder(obs)
 
     def core(self, x: torch.Tensor, t: torch.Tensor, obs_cond: torch.Tensor) -> torch.Tensor:
-        """Raw DiT output F (B, H, A) given a precomputed obs condition; exactly zero at initialisation."""
+        """Raw DiT output F given a precomputed obs condition; exactly zero at initialisation.
+
+        Parameters
+        ----------
+        x : torch.Tensor
+            (B, horizon, action_dim) noisy normalised action chunks x_k.
+        t : torch.Tensor
+            (B,) integer diffusion steps k.
+        obs_cond : torch.Tensor
+            (B, d_model) from `condition`.
+
+        Returns
+        -------
+        torch.Tensor
+            (B, horizon, action_dim).
+        """
         c = self.t_mlp(timestep_embedding(t, self.cfg.d_model)) + obs_cond
         h = self.in_proj(x) + self.pos
         if self.obs_tok is not None:
@@ -118,19 +187,80 @@ class DiTNoisePredictor(nn.Module):
         return self.final(h, c)
 
     def dit_output_to_eps(self, f: torch.Tensor, x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        """ε̂ from the DiT output F: F itself ("eps") or through an x̂_0 head ("x0")."""
+        """ε̂ from the DiT output F: F itself ("eps") or through an x̂_0 head ("x0": ε̂ = (x - sqrt(ᾱ_k) F) / sqrt(1 - ᾱ_k)).
+
+        Parameters
+        ----------
+        f : torch.Tensor
+            (B, horizon, action_dim) DiT output.
+        x : torch.Tensor
+            (B, horizon, action_dim) noisy normalised action chunks x_k.
+        t : torch.Tensor
+            (B,) integer diffusion steps k.
+
+        Returns
+        -------
+        torch.Tensor
+            (B, horizon, action_dim) predicted noise.
+        """
         if self.cfg.parametrization == "eps":
             return f
         ab = self.alphas_cumprod[t].view(-1, 1, 1).to(x.dtype)
         return (x - ab.sqrt() * f) / (1 - ab).sqrt()
 
     def forward_with_cond(self, x: torch.Tensor, t: torch.Tensor, obs_cond: torch.Tensor) -> torch.Tensor:
-        """ε̂ for noisy chunks x (B, H, A) at steps t (B,) given a precomputed obs condition (B, d)."""
+        """ε̂ for noisy chunks given a precomputed obs condition.
+
+        Parameters
+        ----------
+        x : torch.Tensor
+            (B, horizon, action_dim) noisy normalised action chunks x_k.
+        t : torch.Tensor
+            (B,) integer diffusion steps k.
+        obs_cond : torch.Tensor
+            (B, d_model) from `condition`.
+
+        Returns
+        -------
+        torch.Tensor
+            (B, horizon, action_dim) predicted noise.
+        """
         return self.dit_output_to_eps(self.core(x, t, obs_cond), x, t)
 
     def dit(self, x: torch.Tensor, t: torch.Tensor, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Raw DiT output F from observations (see :meth:`core`)."""
+        """Raw DiT output F from observations (see `core`).
+
+        Parameters
+        ----------
+        x : torch.Tensor
+            (B, horizon, action_dim) noisy normalised action chunks x_k.
+        t : torch.Tensor
+            (B,) integer diffusion steps k.
+        obs : dict of str to torch.Tensor
+            Network observations.
+
+        Returns
+        -------
+        torch.Tensor
+            (B, horizon, action_dim).
+        """
         return self.core(x, t, self.condition(obs))
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """ε̂(x_k, k | obs), the noise predicted for noisy chunks.
+
+        Parameters
+        ----------
+        x : torch.Tensor
+            (B, horizon, action_dim) noisy normalised action chunks x_k.
+        t : torch.Tensor
+            (B,) integer diffusion steps k.
+        obs : dict of str to torch.Tensor
+            Network observations.
+
+        Returns
+        -------
+        torch.Tensor
+            (B, horizon, action_dim).
+        """
         return self.forward_with_cond(x, t, self.condition(obs))

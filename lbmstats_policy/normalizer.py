@@ -37,7 +37,27 @@ class Normalizer:
 
     @classmethod
     def fit(cls, data: np.ndarray, passthrough: np.ndarray | None = None) -> "Normalizer":
-        """Fit on `data` of shape (N, T, D): percentiles over N for each (t, d)."""
+        """Fit on `data`: the 2nd and 98th percentiles over N for each (t, d) map to -1 and +1.
+
+        A dimension whose range is below 1e-6 gets the range (mid - 1, mid + 1).
+
+        Parameters
+        ----------
+        data : numpy.ndarray
+            (N, T, D) samples.
+        passthrough : numpy.ndarray or None
+            (D,) bool mask of dimensions left untouched (rot6d, object presence); default none.
+
+        Returns
+        -------
+        Normalizer
+            The fitted normaliser.
+
+        Raises
+        ------
+        ValueError
+            Empty or not 3-D data, or a mask of the wrong shape.
+        """
         data = np.asarray(data, dtype=np.float64)
         if data.ndim != 3 or data.shape[0] == 0:
             raise ValueError(f"Normalizer.fit needs a non-empty (N, T, D) array, got shape {data.shape}")
@@ -64,21 +84,54 @@ class Normalizer:
             raise ValueError(f"normaliser expects trailing shape {self.shape}, got {tuple(x_shape)}")
 
     def normalize(self, x: np.ndarray) -> np.ndarray:
-        """Map raw (..., T, D) values to the normalised range, clipped to ±1.5 (rotations untouched)."""
+        """Map raw values to the normalised range, clipped to ±1.5 (passthrough dimensions untouched).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            (..., T, D) raw values.
+
+        Returns
+        -------
+        numpy.ndarray
+            float32, same shape.
+        """
         self._check(x.shape)
         y = 2.0 * (np.asarray(x, dtype=np.float64) - self.lo) / (self.hi - self.lo) - 1.0
         y = np.where(self.passthrough, x, np.clip(y, -CLIP, CLIP))
         return y.astype(np.float32)
 
     def unnormalize(self, y: np.ndarray) -> np.ndarray:
-        """Inverse affine map of :meth:`normalize` (exact inverse inside the clip range)."""
+        """Inverse affine map of `normalize` (exact inverse inside the clip range).
+
+        Parameters
+        ----------
+        y : numpy.ndarray
+            (..., T, D) normalised values.
+
+        Returns
+        -------
+        numpy.ndarray
+            float32 raw values, same shape.
+        """
         self._check(y.shape)
         x = (np.asarray(y, dtype=np.float64) + 1.0) * 0.5 * (self.hi - self.lo) + self.lo
         x = np.where(self.passthrough, y, x)
         return x.astype(np.float32)
 
     def normalize_torch(self, x: torch.Tensor) -> torch.Tensor:
-        """Torch version of :meth:`normalize` (same dtype/device as `x`)."""
+        """Torch version of `normalize` (same dtype/device as `x`).
+
+        Parameters
+        ----------
+        x : torch.Tensor
+            (..., T, D) raw values.
+
+        Returns
+        -------
+        torch.Tensor
+            Normalised values, same shape.
+        """
         self._check(tuple(x.shape))
         lo = torch.as_tensor(self.lo, dtype=x.dtype, device=x.device)
         hi = torch.as_tensor(self.hi, dtype=x.dtype, device=x.device)
@@ -87,7 +140,18 @@ class Normalizer:
         return torch.where(pt, x, y)
 
     def unnormalize_torch(self, y: torch.Tensor) -> torch.Tensor:
-        """Torch version of :meth:`unnormalize`."""
+        """Torch version of `unnormalize`.
+
+        Parameters
+        ----------
+        y : torch.Tensor
+            (..., T, D) normalised values.
+
+        Returns
+        -------
+        torch.Tensor
+            Raw values, same shape.
+        """
         self._check(tuple(y.shape))
         lo = torch.as_tensor(self.lo, dtype=y.dtype, device=y.device)
         hi = torch.as_tensor(self.hi, dtype=y.dtype, device=y.device)
@@ -95,8 +159,19 @@ class Normalizer:
         return torch.where(pt, y, (y + 1.0) * 0.5 * (hi - lo) + lo)
 
     def state_dict(self, prefix: str) -> dict[str, torch.Tensor]:
-        """Tensors for a checkpoint, names prefixed with `prefix` (copies: a station normaliser is shared
-        by every source, and safetensors refuses tensors that share memory)."""
+        """Tensors for a checkpoint (copies: a station normaliser is shared by every source, and safetensors
+        refuses tensors that share memory).
+
+        Parameters
+        ----------
+        prefix : str
+            Name prefix (``norm.<i>.action``).
+
+        Returns
+        -------
+        dict of str to torch.Tensor
+            ``<prefix>.lo``, ``<prefix>.hi`` (float64) and ``<prefix>.passthrough`` (uint8).
+        """
         return {
             f"{prefix}.lo": torch.tensor(self.lo, dtype=torch.float64),
             f"{prefix}.hi": torch.tensor(self.hi, dtype=torch.float64),
@@ -105,7 +180,25 @@ class Normalizer:
 
     @classmethod
     def from_state_dict(cls, sd: dict[str, torch.Tensor], prefix: str) -> "Normalizer":
-        """Rebuild from tensors written by :meth:`state_dict`."""
+        """Rebuild from tensors written by `state_dict`.
+
+        Parameters
+        ----------
+        sd : dict of str to torch.Tensor
+            The checkpoint's tensors.
+        prefix : str
+            The prefix they were written with.
+
+        Returns
+        -------
+        Normalizer
+            The normaliser.
+
+        Raises
+        ------
+        ValueError
+            A tensor is missing.
+        """
         try:
             return cls(
                 lo=sd[f"{prefix}.lo"].numpy().astype(np.float64),

@@ -15,7 +15,22 @@ MAX_POINTS = 2000  # points per line in the PNG
 
 
 def loss_curve_png(losses: Sequence[float], path: str | os.PathLike[str], title: str = "training loss") -> Path:
-    """Per-step training loss (min-SNR-weighted ε-MSE; light) and its moving average (dark), log scale."""
+    """PNG of the per-step training loss (min-SNR-weighted ε-MSE; light) and its moving average (dark), log scale.
+
+    Parameters
+    ----------
+    losses : sequence of float
+        The loss of each optimizer step.
+    path : str or os.PathLike
+        The PNG file (written atomically).
+    title : str
+        The chart title.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
     import altair as alt
     import vl_convert as vlc
 

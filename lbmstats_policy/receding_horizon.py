@@ -68,7 +68,15 @@ class DiffusionPolicy:
 
     # -- protocol ---------------------------------------------------------------------------
     def reset(self, instruction: str, seed: int) -> None:
-        """Start an episode: clear history/queue, seed the sampler, look up language and source."""
+        """Start an episode: clear history/queue, seed the sampler, look up language and source.
+
+        Parameters
+        ----------
+        instruction : str
+            The episode's instruction (selects the source's normaliser and the language embedding).
+        seed : int
+            The trial seed; the DDIM start noise of the episode is drawn from a generator seeded with it.
+        """
         self.instruction = instruction
         self.history.clear()
         self.queue.clear()
@@ -79,7 +87,23 @@ class DiffusionPolicy:
             self._lang = torch.as_tensor(self.text.embed([instruction]), dtype=torch.float32)
 
     def act(self, obs: dict[str, Any]) -> np.ndarray:
-        """Next action; replans when the queue of executed-chunk steps is empty."""
+        """Next action; replans when the queue of executed-chunk steps is empty.
+
+        Parameters
+        ----------
+        obs : dict
+            proprio (29,), objects (OBJECTS_DIM,) and images/<camera> as the checkpoint needs them.
+
+        Returns
+        -------
+        numpy.ndarray
+            (20,) float32 action.
+
+        Raises
+        ------
+        ValueError
+            The observation's state does not have the checkpoint's state dimension.
+        """
         frame = self._frame(obs)
         if not self.history:
             for _ in range(self.cfg.n_obs_steps):
@@ -119,7 +143,18 @@ class DiffusionPolicy:
 
     @torch.no_grad()
     def predict_chunk(self, window: Sequence[dict[str, np.ndarray]]) -> np.ndarray:
-        """Raw (un-normalised) action chunk (horizon, 20) for an observation window (oldest first)."""
+        """Raw (un-normalised) action chunk for an observation window, rot6d parts orthonormalised.
+
+        Parameters
+        ----------
+        window : sequence of dict
+            n_obs frames, oldest first: ``state`` and one image per camera.
+
+        Returns
+        -------
+        numpy.ndarray
+            (horizon, 20) float32.
+        """
         cfg = self.cfg
         norms = self.ckpt.normalizers[self.source]
         state = norms.state.normalize(np.stack([f["state"] for f in window]))
@@ -179,7 +214,20 @@ class CheckpointPolicyFactory:
     def with_instructions(self, instructions: Sequence[str], text: TextEncoder | None = None) -> "CheckpointPolicyFactory":
         """Precompute embeddings of `instructions` here (once) and carry them to the workers.
 
-        `text`: an encoder to share between factories, so MiniLM loads at most once per process."""
+        The checkpoint's own embeddings always win for its instructions; only new ones are embedded.
+
+        Parameters
+        ----------
+        instructions : sequence of str
+            The instructions the campaign will give.
+        text : TextEncoder or None
+            An encoder to share between factories, so MiniLM loads at most once per process.
+
+        Returns
+        -------
+        CheckpointPolicyFactory
+            This factory.
+        """
         ck = self._ckpt()
         if ck.config.use_language:
             # the checkpoint's own embeddings always win for its instructions; only new ones are embedded

@@ -16,7 +16,26 @@ from lbmstats.action_observation import DEGENERATE_EPS, DegenerateRotationError
 
 
 def rot6d_to_matrix_torch(r6: torch.Tensor) -> torch.Tensor:
-    """Decode (..., 6) into proper rotations (..., 3, 3); differentiable away from degenerate input."""
+    """Decode rot6d into proper rotations; differentiable away from degenerate input.
+
+    Degenerate rows are completed as `lbmstats.action_observation.rot6d_to_matrix` does with
+    complete=True (one rule for sim and policy).
+
+    Parameters
+    ----------
+    r6 : torch.Tensor
+        (..., 6): the first two rows of each rotation matrix.
+
+    Returns
+    -------
+    torch.Tensor
+        (..., 3, 3).
+
+    Raises
+    ------
+    ValueError, DegenerateRotationError
+        A last dimension other than 6, or a non-finite component.
+    """
     if r6.shape[-1] != 6:
         raise ValueError(f"expected (..., 6) rot6d vectors, got shape {tuple(r6.shape)}")
     if not bool(torch.isfinite(r6).all()):
@@ -37,7 +56,20 @@ def rot6d_to_matrix_torch(r6: torch.Tensor) -> torch.Tensor:
 
 
 def axis_angle_to_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rodrigues' formula: rotation by `angle` radians about unit-normalised `axis`."""
+    """Rodrigues' formula: rotation by `angle` about unit-normalised `axis`.
+
+    Parameters
+    ----------
+    axis : numpy.ndarray
+        (3,) rotation axis (normalised here).
+    angle : float
+        rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        (3, 3).
+    """
     k = np.asarray(axis, dtype=np.float64)
     k = k / np.linalg.norm(k)
     kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
@@ -45,7 +77,18 @@ def axis_angle_to_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
 
 
 def geodesic_angle(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
-    """Angle (radians) of the relative rotation r1^T r2 for (..., 3, 3) inputs."""
+    """Angle of the relative rotation r1^T r2.
+
+    Parameters
+    ----------
+    r1, r2 : numpy.ndarray
+        (..., 3, 3) rotations (broadcast).
+
+    Returns
+    -------
+    numpy.ndarray
+        (...,) radians in [0, pi].
+    """
     rel = np.swapaxes(r1, -1, -2) @ r2
     cos = (np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0
     return np.arccos(np.clip(cos, -1.0, 1.0))

@@ -22,7 +22,27 @@ X0_CLIP = 1.5
 
 
 def cosine_alphas_cumprod(num_steps: int, s: float = 0.008, max_beta: float = 0.999) -> np.ndarray:
-    """ᾱ_t for t = 0..num_steps-1 under the cosine schedule (float64)."""
+    """ᾱ_t for t = 0..num_steps-1 under the cosine schedule (float64).
+
+    Parameters
+    ----------
+    num_steps : int
+        Training diffusion steps T (>= 1).
+    s : float
+        The schedule's offset.
+    max_beta : float
+        Cap on each β_t.
+
+    Returns
+    -------
+    numpy.ndarray
+        (num_steps,) decreasing ᾱ_t.
+
+    Raises
+    ------
+    ValueError
+        num_steps < 1.
+    """
     if num_steps < 1:
         raise ValueError("num_steps must be >= 1")
     f = lambda u: math.cos((u / num_steps + s) / (1 + s) * math.pi / 2) ** 2  # noqa: E731
@@ -38,7 +58,22 @@ class NoiseSchedule:
         self.alphas_cumprod = torch.as_tensor(cosine_alphas_cumprod(num_train_steps), dtype=torch.float64)
 
     def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        """x_t = sqrt(ᾱ_t) x0 + sqrt(1-ᾱ_t) ε for integer timesteps t of shape (B,)."""
+        """x_t = sqrt(ᾱ_t) x0 + sqrt(1-ᾱ_t) ε.
+
+        Parameters
+        ----------
+        x0 : torch.Tensor
+            (B, ...) clean samples.
+        noise : torch.Tensor
+            ε, same shape.
+        t : torch.Tensor
+            (B,) integer timesteps.
+
+        Returns
+        -------
+        torch.Tensor
+            The noisy samples, same shape as `x0`.
+        """
         ab = self.alphas_cumprod.to(x0.device)[t].to(x0.dtype)
         ab = ab.view(-1, *([1] * (x0.dim() - 1)))
         return ab.sqrt() * x0 + (1 - ab).sqrt() * noise
@@ -49,6 +84,21 @@ class NoiseSchedule:
         Starting at T - T/n rather than T-1 matters: under the cosine schedule ᾱ_{T-1} ≈ 2e-7, so
         x̂_0 = (x - sqrt(1-ᾱ)ε̂)/sqrt(ᾱ) there amplifies any error in ε̂ ~2000-fold and the first
         step would only inject clipped garbage; at k = 90 (of 100) the factor is ~7.
+
+        Parameters
+        ----------
+        num_inference_steps : int
+            n, in [1, T]; n = 1 gives [T // 2].
+
+        Returns
+        -------
+        list of int
+            The n timesteps.
+
+        Raises
+        ------
+        ValueError
+            n outside [1, T].
         """
         n, T = num_inference_steps, self.num_train_steps
         if not 1 <= n <= T:
@@ -69,7 +119,25 @@ class NoiseSchedule:
     ) -> torch.Tensor:
         """Deterministic DDIM (η=0) from x_T ~ N(0, I) (or `x_init`) to x̂_0.
 
-        `eps_model(x_t, t)` returns the predicted noise; `t` is a (B,) long tensor.
+        Parameters
+        ----------
+        eps_model : callable
+            ``eps_model(x_t, t)`` returns the predicted noise; `t` is a (B,) long tensor.
+        shape : tuple of int
+            (B, ...) of the samples.
+        num_inference_steps : int
+            DDIM steps (see `ddim_timesteps`).
+        generator : torch.Generator or None
+            Draws x_T (the only randomness).
+        x_init : torch.Tensor or None
+            Start from this x_T instead.
+        clip : float
+            Every x̂_0 estimate is clipped to [-clip, clip] (the normalised range).
+
+        Returns
+        -------
+        torch.Tensor
+            x̂_0, of `shape`.
         """
         x = torch.randn(shape, generator=generator, dtype=torch.float32) if x_init is None else x_init.clone()
         ts = self.ddim_timesteps(num_inference_steps)

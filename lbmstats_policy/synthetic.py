@@ -30,12 +30,44 @@ class SynthEpisode:
 
 
 def proprio_of(left: np.ndarray, right: np.ndarray, grips: tuple[float, float] = (0.04, 0.04)) -> np.ndarray:
-    """29-D proprio for identity-oriented grippers at `left`, `right`."""
+    """29-D proprio for identity-oriented grippers at `left`, `right`.
+
+    Parameters
+    ----------
+    left, right : numpy.ndarray
+        (3,) TCP positions, m.
+    grips : tuple of (float, float)
+        Gripper widths, m.
+
+    Returns
+    -------
+    numpy.ndarray
+        (29,) float32.
+    """
     return np.concatenate([left, IDENTITY6, right, IDENTITY6, right - left, IDENTITY6, grips]).astype(np.float32)
 
 
 def reach_episode(task: str, seed: int, steps: int = 30, speed: float = 0.02, idle: int = 0) -> SynthEpisode:
-    """One demonstration; `idle` leading steps without motion (exercise the low-motion filter)."""
+    """One synthetic demonstration of ``reach_<i>``: the left TCP moves to goal i at constant speed.
+
+    Parameters
+    ----------
+    task : str
+        ``reach_0`` or ``reach_1``.
+    seed : int
+        Draws the goals and the start position.
+    steps : int
+        Episode length.
+    speed : float
+        Step length, m per step.
+    idle : int
+        Leading steps without motion (exercise the low-motion filter).
+
+    Returns
+    -------
+    SynthEpisode
+        A successful episode (proprio, objects = both goals, actions).
+    """
     rng = np.random.default_rng(seed)
     goals = rng.uniform([0.3, -0.3, 0.1], [0.6, 0.3, 0.3], size=(2, 3))
     goal = goals[int(task.rsplit("_", 1)[1])]
@@ -61,5 +93,22 @@ def reach_episode(task: str, seed: int, steps: int = 30, speed: float = 0.02, id
 
 
 def reach_dataset(tasks: tuple[str, ...] = ("reach_0",), n: int = 20, seed: int = 0, **kw) -> list[SynthEpisode]:
-    """`n` episodes per task with seeds seed*1000 + i."""
+    """`n` episodes per task with seeds seed*1000 + i.
+
+    Parameters
+    ----------
+    tasks : tuple of str
+        The reach tasks.
+    n : int
+        Episodes per task.
+    seed : int
+        Base seed.
+    **kw
+        Keyword arguments of `reach_episode`.
+
+    Returns
+    -------
+    list of SynthEpisode
+        Task-major order.
+    """
     return [reach_episode(t, seed * 1000 + i, **kw) for t in tasks for i in range(n)]

@@ -35,7 +35,18 @@ class TextEncoder:
         return self._model
 
     def embed(self, instructions: Iterable[str]) -> np.ndarray:
-        """(n, 384) float32 embeddings, computing only instructions not yet cached."""
+        """Unit-norm MiniLM sentence embeddings, computing only instructions not yet cached.
+
+        Parameters
+        ----------
+        instructions : iterable of str
+            The instructions.
+
+        Returns
+        -------
+        numpy.ndarray
+            (n, 384) float32, in input order.
+        """
         instructions = list(instructions)
         missing = sorted({s for s in instructions if s not in self.cache})
         if missing:

@@ -59,7 +59,25 @@ def normalizer_mode(tcfg: TrainConfig, init: Checkpoint | None) -> str:
     """The normaliser mode of a run: the requested one, else the init's (finetuning), else per-source.
 
     A finetune keeps its init's mode (and, for "station", its normaliser: the pretrained weights
-    read numbers normalised by it); asking for the other mode is a ValueError."""
+    read numbers normalised by it).
+
+    Parameters
+    ----------
+    tcfg : TrainConfig
+        Its `normalizer` (None: not requested).
+    init : Checkpoint or None
+        The checkpoint finetuned from.
+
+    Returns
+    -------
+    str
+        "per-source" or "station".
+
+    Raises
+    ------
+    ValueError
+        An unknown mode, or one other than the init's.
+    """
     if tcfg.normalizer is not None and tcfg.normalizer not in NORMALIZER_MODES:
         raise ValueError(f"normalizer must be one of {', '.join(NORMALIZER_MODES)}, got {tcfg.normalizer!r}")
     inherited = str(init.info.get("normalizer", "per-source")) if init is not None else None
@@ -80,7 +98,20 @@ class TrainResult:
 
 
 def lr_at(step: int, cfg: TrainConfig) -> float:
-    """Linear warm-up to cfg.lr, then cosine decay to 10% of it at the last step."""
+    """Linear warm-up to cfg.lr, then cosine decay to 10% of it at the last step.
+
+    Parameters
+    ----------
+    step : int
+        The optimizer step (0-based).
+    cfg : TrainConfig
+        lr, warmup_steps and steps.
+
+    Returns
+    -------
+    float
+        The learning rate.
+    """
     if step < cfg.warmup_steps:
         return cfg.lr * (step + 1) / cfg.warmup_steps
     frac = (step - cfg.warmup_steps) / max(1, cfg.steps - cfg.warmup_steps)
@@ -88,7 +119,25 @@ def lr_at(step: int, cfg: TrainConfig) -> float:
 
 
 def group_by_task(episodes: Sequence[EpisodeLike], tasks: Sequence[str] | None) -> dict[str, list[EpisodeLike]]:
-    """One source per task; `tasks` (if given) selects and must all be present."""
+    """One source per task.
+
+    Parameters
+    ----------
+    episodes : sequence of EpisodeLike
+        The demonstrations.
+    tasks : sequence of str or None
+        Selects these tasks (all must be present); None keeps every task.
+
+    Returns
+    -------
+    dict of str to list of EpisodeLike
+        Episodes per task.
+
+    Raises
+    ------
+    ValueError
+        A selected task has no demonstrations.
+    """
     by: dict[str, list[EpisodeLike]] = {}
     for e in episodes:
         by.setdefault(e.task, []).append(e)
@@ -103,7 +152,22 @@ def group_by_task(episodes: Sequence[EpisodeLike], tasks: Sequence[str] | None) 
 def to_torch_obs(
     batch: Mapping[str, object], lang_table: Mapping[str, np.ndarray], cfg: PolicyConfig
 ) -> dict[str, torch.Tensor]:
-    """Network observation dict from a sampled batch (images uint8 -> float [0,1], channels first)."""
+    """Network observation dict from a sampled batch (images uint8 -> float [0, 1], channels first).
+
+    Parameters
+    ----------
+    batch : mapping
+        From `BalancedSampler.sample`.
+    lang_table : mapping of str to numpy.ndarray
+        Instruction -> embedding.
+    cfg : PolicyConfig
+        Whether language and cameras are used.
+
+    Returns
+    -------
+    dict of str to torch.Tensor
+        ``state`` (B, n_obs, S), ``lang`` (B, lang_dim), ``images`` (B, n_obs, n_cam, 3, H, W).
+    """
     obs = {"state": torch.as_tensor(batch["state"], dtype=torch.float32)}
     if cfg.use_language:
         obs["lang"] = torch.as_tensor(np.stack([lang_table[s] for _, s in batch["lang"]]), dtype=torch.float32)
@@ -119,9 +183,31 @@ def prepare_sources(
 ) -> list[SourceData]:
     """Build normalised sources.
 
-    per-source: each source is fitted on its own windows (normalisers of sources already in
-    `reuse`, a checkpoint's, are kept); station: every source uses `station` (an init's station
-    normaliser) or, without one, a normaliser fitted on all sources' windows pooled."""
+    Parameters
+    ----------
+    by_source : mapping of str to sequence of EpisodeLike
+        Episodes per source.
+    cfg : PolicyConfig
+        Horizon, observation steps, objects and cameras.
+    tcfg : TrainConfig
+        Its low-motion filter.
+    reuse : mapping of str to SourceNormalizers or None
+        per-source: normalisers of sources already in a checkpoint, kept instead of refitted.
+    mode : str
+        "per-source" (each source fitted on its own windows) or "station" (one normaliser for all).
+    station : SourceNormalizers or None
+        station: an init's station normaliser; without one, one fitted on all sources' windows pooled.
+
+    Returns
+    -------
+    list of SourceData
+        One per source, in `by_source` order.
+
+    Raises
+    ------
+    ValueError
+        A source's state dimension differs from the model's.
+    """
     windows = []
     for name, eps in by_source.items():
         w = cut_windows(name, eps, horizon=cfg.horizon, n_obs_steps=cfg.n_obs_steps,
@@ -159,7 +245,42 @@ def train(
     optimiser, both random generators, losses) is written atomically there every `state_every`
     steps; a run that finds a state file of the same run (same data, model and optimisation
     settings; fingerprinted) continues from it and ends with the same weights as an uninterrupted
-    run. A state file of another run is a ValueError. The caller removes it once the checkpoint is saved.
+    run. The caller removes it once the checkpoint is saved.
+
+    Parameters
+    ----------
+    episodes : sequence of EpisodeLike
+        The demonstrations.
+    cfg : PolicyConfig
+        The model (ignored for the architecture when finetuning).
+    tcfg : TrainConfig
+        Optimisation settings and the seed of every random draw.
+    tasks : sequence of str or None
+        The tasks (sources) to train on; default all.
+    init : Checkpoint or None
+        Finetune from this checkpoint.
+    text : TextEncoder or None
+        The language encoder (shared to load it once).
+    progress : callable or None
+        Called with (step, loss) after each step.
+    snapshot_every : int
+        Call `snapshot` every this many steps (0: never).
+    snapshot : callable or None
+        Called with (step, EMA checkpoint so far).
+    state_path : str or os.PathLike or None
+        The resumable training state file.
+    state_every : int
+        Write it every this many steps (0: never).
+
+    Returns
+    -------
+    TrainResult
+        The EMA checkpoint, per-step losses, timing, the last raw weights and the resumed step.
+
+    Raises
+    ------
+    ValueError
+        Bad data or settings, or a state file of another run.
     """
     torch.set_num_threads(tcfg.threads)
     torch.manual_seed(tcfg.seed)
@@ -270,8 +391,24 @@ STATE_FORMAT = "lbmstats-policy-train-state/1"
 
 def run_fingerprint(cfg: PolicyConfig, tcfg: TrainConfig, by_source: Mapping[str, Sequence[EpisodeLike]],
                     init: Checkpoint | None) -> str:
-    """SHA-256 over what determines a training run's result: model and optimisation settings (not the
-    thread count), every episode's actions and seed, and the init checkpoint's weights."""
+    """SHA-256 over what determines a training run's result.
+
+    Parameters
+    ----------
+    cfg : PolicyConfig
+        Model settings.
+    tcfg : TrainConfig
+        Optimisation settings (the thread count is left out).
+    by_source : mapping of str to sequence of EpisodeLike
+        Episodes per source.
+    init : Checkpoint or None
+        The init checkpoint (its weights enter the hash).
+
+    Returns
+    -------
+    str
+        Hex digest over settings, every episode's seed, instruction and actions, and the init weights.
+    """
     h = hashlib.sha256()
     h.update(cfg.to_json().encode())
     t = dataclasses.asdict(tcfg)
@@ -329,7 +466,18 @@ def _load_state(path: Path, fingerprint: str, model: torch.nn.Module, ema: EMA, 
 
 
 def state_path_for(out: str | os.PathLike[str]) -> Path:
-    """Where the CLI keeps the resumable training state of checkpoint `out`."""
+    """Where the CLI keeps the resumable training state of checkpoint `out`.
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        The checkpoint path.
+
+    Returns
+    -------
+    Path
+        ``<out>.train-state`` next to it.
+    """
     out = Path(out)
     return out.with_name(out.name + ".train-state")
 

@@ -80,6 +80,22 @@ MODULES: tuple[str, ...] = (
     "lbmstats_sim.table",
     "lbmstats_sim.tasks",
     "lbmstats_sim.validation",
+    # the policy (needs torch, safetensors and mujoco)
+    "lbmstats_policy.checkpoint",
+    "lbmstats_policy.cli",
+    "lbmstats_policy.config",
+    "lbmstats_policy.data",
+    "lbmstats_policy.ema",
+    "lbmstats_policy.encoders",
+    "lbmstats_policy.model",
+    "lbmstats_policy.normalizer",
+    "lbmstats_policy.plot",
+    "lbmstats_policy.receding_horizon",
+    "lbmstats_policy.rotations",
+    "lbmstats_policy.schedule",
+    "lbmstats_policy.synthetic",
+    "lbmstats_policy.text",
+    "lbmstats_policy.train",
 )  # lbmstats._lai_dp is documented too, but its one function is numba-compiled (not a Python function)
 
 
