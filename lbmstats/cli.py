@@ -368,8 +368,16 @@ def _register_plugins() -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: user errors and usage errors become one line on stderr and exit code 2;
-    SIGINT (also when inherited as ignored) quits with one "interrupted" line and code 130."""
+    """Entry point of `lbmstats`; never returns (raises SystemExit with the exit code).
+
+    User errors and usage errors become one line on stderr and exit code 2; SIGINT (also when
+    inherited as ignored) quits with one "interrupted" line and code 130; an abort exits with 1.
+
+    Parameters
+    ----------
+    argv : list of str or None
+        Arguments without the program name; None reads sys.argv.
+    """
     from lbmstats.entry import error_line, run_typer
 
     try:

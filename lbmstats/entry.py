@@ -29,7 +29,19 @@ _UNSAFE = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]
 
 
 def printable(text: object) -> str:
-    """`text` as one line that a terminal shows literally: unsafe characters become \\xNN / \\uNNNN."""
+    """`text` as one line that a terminal shows literally: unsafe characters become \\xNN / \\uNNNN.
+
+    Parameters
+    ----------
+    text : object
+        Any value (its str()).
+
+    Returns
+    -------
+    str
+        The text with C0/C1 control characters (newlines included), line separators and
+        bidirectional controls escaped.
+    """
     def esc(m: re.Match[str]) -> str:
         c = ord(m.group())
         return f"\\x{c:02x}" if c < 0x100 else f"\\u{c:04x}"
@@ -38,12 +50,36 @@ def printable(text: object) -> str:
 
 
 def error_line(prog: str, message: object) -> str:
-    """The one form in which every CLI reports a user error: '<prog>: error: <message>', printable."""
+    """The one form in which every CLI reports a user error: '<prog>: error: <message>', printable.
+
+    Parameters
+    ----------
+    prog : str
+        The program name (lbmstats, lbmstats-sim, lbmstats-policy).
+    message : object
+        The error (its str()).
+
+    Returns
+    -------
+    str
+        The line.
+    """
     return f"{prog}: error: {printable(message)}"
 
 
 def markup_safe(text: object) -> str:
-    """`printable(text)` with rich markup escaped: for strings that a rich console renders."""
+    """`printable(text)` with rich markup escaped: for strings that a rich console renders.
+
+    Parameters
+    ----------
+    text : object
+        Any value (its str()).
+
+    Returns
+    -------
+    str
+        The escaped text.
+    """
     from rich.markup import escape
 
     return escape(printable(text))
@@ -56,7 +92,13 @@ def restore_sigint() -> None:
 
 
 def one_line_warnings(prog: str) -> None:
-    """Show every warning as one line on stderr: '<prog>: warning: <first line of the message>'."""
+    """Show every warning as one line on stderr: '<prog>: warning: <first line of the message>'.
+
+    Parameters
+    ----------
+    prog : str
+        The program name.
+    """
     def show(message: Any, category: type, filename: str, lineno: int, file: Any = None,
              line: str | None = None) -> None:
         text = str(message).strip().splitlines()
@@ -72,9 +114,24 @@ def one_line_warnings(prog: str) -> None:
 def run_typer(app: Any, argv: Sequence[str] | None, prog: str) -> int:
     """Run a typer app in non-standalone mode with SIGINT restored and one-line warnings.
 
-    Returns the exit code; an interrupt (KeyboardInterrupt, which typer turns into exit code 130)
-    prints one '<prog>: interrupted' line. Other exceptions (user errors, click usage errors)
-    propagate to the caller, which reports them in its own format."""
+    An interrupt (KeyboardInterrupt, which typer turns into exit code 130) prints one
+    '<prog>: interrupted' line. Other exceptions (user errors, click usage errors) propagate to the
+    caller, which reports them in its own format.
+
+    Parameters
+    ----------
+    app : typer.Typer
+        The app.
+    argv : sequence of str or None
+        Arguments without the program name; None reads sys.argv.
+    prog : str
+        The program name.
+
+    Returns
+    -------
+    int
+        The exit code (130 when interrupted).
+    """
     restore_sigint()
     before = warnings.showwarning
     one_line_warnings(prog)

@@ -535,7 +535,13 @@ def qa_cmd(
 
 
 def register(app: typer.Typer) -> None:
-    """Add the session commands to the main `lbmstats` app."""
+    """Add the session commands (plan, sequential, record, status, unblind, power, qa) to the main app.
+
+    Parameters
+    ----------
+    app : typer.Typer
+        The `lbmstats` app (lbmstats/cli.py).
+    """
     app.command("plan", context_settings={"allow_extra_args": True})(plan_cmd)
     app.command("sequential")(sequential_cmd)
     app.command("record")(record_cmd)

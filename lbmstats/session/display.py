@@ -33,13 +33,36 @@ def _posterior(successes: int, n: int) -> tuple[float, tuple[float, float]]:
 
 
 def pair_status(p: PairState) -> str:
+    """A pair's decision as the operator sees it ("A2 > K7 (decided at bundle 12)" or "undecided").
+
+    Parameters
+    ----------
+    p : PairState
+        One pair's test state.
+
+    Returns
+    -------
+    str
+        The status text.
+    """
     if p.decided:
         return f"{p.winner} > {p.loser} (decided at bundle {p.outcome.stopped_at})"
     return "undecided"
 
 
 def to_stop(p: PairState) -> str:
-    """How far from the boundary: discordant wins in a row each side still needs."""
+    """How far from the boundary: discordant wins in a row each side still needs.
+
+    Parameters
+    ----------
+    p : PairState
+        One pair's test state.
+
+    Returns
+    -------
+    str
+        "-" for a decided pair, else each side's need or "out of reach" within the budget.
+    """
     if p.decided:
         return "-"
     if p.need_a is None and p.need_b is None:
@@ -55,6 +78,19 @@ def assumptions(plan: Plan) -> dict[str, Any]:
 
     Read from the plan: its null (the sessions' Lai tests use the default independent null unless
     the plan records another), mode, correction and the exact worst-case error of its frozen boundary.
+
+    Parameters
+    ----------
+    plan : Plan
+        The session's plan.
+
+    Returns
+    -------
+    dict
+        null, mode, family, family_alpha, correction (each with its meaning), the exact worst-case
+        false-decision probability per pair (and per side: half each, the boundary is symmetric),
+        the intervals (95% equal-tailed Beta posterior credible intervals, uniform prior), letters
+        and the dependence check.
     """
     from lbmstats.dependence import LEVEL as DEP_LEVEL
     from lbmstats.results import CORRECTION_MEANINGS, LETTERS, MODES, NULLS
@@ -81,6 +117,18 @@ def assumptions(plan: Plan) -> dict[str, Any]:
 
 
 def plan_lines(plan: Plan) -> list[str]:
+    """The plan as the operator sees it: budget, levels, null, mode, intervals, earliest decision, rubric.
+
+    Parameters
+    ----------
+    plan : Plan
+        The session's plan.
+
+    Returns
+    -------
+    list of str
+        Printable lines (names shown literally, no terminal escapes).
+    """
     earliest = next((n for n, k in enumerate(plan.boundary, start=1) if k > 0), None)
     a = assumptions(plan)
     lines = [f"task {plan.task}: {plan.k} policies ({', '.join(plan.policies)}), blind codes "
@@ -111,6 +159,18 @@ def plan_lines(plan: Plan) -> list[str]:
 
 
 def pairs_table(state: SessionState) -> Table:
+    """The table of every pair: status, discordant count, wins, current boundary k*(n), distance to stop.
+
+    Parameters
+    ----------
+    state : SessionState
+        The session's state (blind: codes only).
+
+    Returns
+    -------
+    rich.table.Table
+        The table.
+    """
     from rich.table import Table
 
     t = Table(title=f"pairs after {state.counted} complete bundle(s)", title_justify="left")
@@ -125,6 +185,21 @@ def pairs_table(state: SessionState) -> Table:
 
 
 def codes_table(state: SessionState, letters: dict[str, str] | None = None) -> Table:
+    """The table of every blind code over the counted bundles: rollouts, successes, Beta posterior
+    mean and 95% equal-tailed credible interval (uniform Beta(1, 1) prior), task completion.
+
+    Parameters
+    ----------
+    state : SessionState
+        The session's state (blind: codes only).
+    letters : dict of str to str or None
+        Compact letter display per code, shown once the session is stopped.
+
+    Returns
+    -------
+    rich.table.Table
+        The table.
+    """
     from rich.table import Table
 
     t = Table(title=f"blind codes (Beta posterior, {LEVEL:.0%} interval)", title_justify="left")
@@ -147,7 +222,19 @@ def codes_table(state: SessionState, letters: dict[str, str] | None = None) -> T
 
 
 def stop_lines(state: SessionState) -> list[str]:
-    """The announcement once the session is finished (still blind)."""
+    """The announcement once the session is finished (still blind).
+
+    Parameters
+    ----------
+    state : SessionState
+        The session's state (blind: codes only).
+
+    Returns
+    -------
+    list of str
+        STOP (every pair decided, with the letters) or END (budget spent, the undecided pairs);
+        empty while the session runs.
+    """
     if state.stopped:
         letters = state.letters()
         order = sorted(state.plan.codes, key=lambda c: (letters[c], c))
@@ -165,7 +252,20 @@ def stop_lines(state: SessionState) -> list[str]:
 def dependence(state: SessionState) -> tuple[dict[tuple[str, str], PairDependence], GroupDependence]:
     """The dependence diagnostic (lbmstats.dependence) of every pair of codes on the counted bundles.
 
-    Returns (per-pair checks {(a, b): PairDependence}, GroupDependence); blind: codes only.
+    Per pair, Fisher's exact test of negative dependence and the exact binomial test of discordance
+    above 1/2 (the checks of the independent null), Holm over the session's tests.
+
+    Parameters
+    ----------
+    state : SessionState
+        The session's state (blind: codes only).
+
+    Returns
+    -------
+    checks : dict of (str, str) to PairDependence
+        Per pair of codes.
+    group : GroupDependence
+        The session-wide verdict.
     """
     from lbmstats.dependence import group_dependence, pair_dependences
 
@@ -181,6 +281,18 @@ def dependence(state: SessionState) -> tuple[dict[tuple[str, str], PairDependenc
 
 
 def dependence_line(state: SessionState) -> str:
+    """One line on the dependence check: whether any pair contradicts the session's null, and what to do.
+
+    Parameters
+    ----------
+    state : SessionState
+        The session's state (blind: codes only).
+
+    Returns
+    -------
+    str
+        The line.
+    """
     checks, group = dependence(state)
     msg = group.message()
     if msg is None:
@@ -192,6 +304,17 @@ def dependence_line(state: SessionState) -> str:
 
 
 def render_status(state: SessionState, console: Console, unblinded: bool = False) -> None:
+    """Print `lbmstats status`: plan lines, progress, dependence check, pairs and codes tables, stop lines.
+
+    Parameters
+    ----------
+    state : SessionState
+        The session's state (blind: codes only).
+    console : rich.console.Console
+        Where to print.
+    unblinded : bool
+        Note that the session has been unblinded.
+    """
     for line in plan_lines(state.plan):
         console.print(line, markup=False, highlight=False)
     console.print(progress_line(state), markup=False, highlight=False)
@@ -206,6 +329,18 @@ def render_status(state: SessionState, console: Console, unblinded: bool = False
 
 
 def progress_line(state: SessionState) -> str:
+    """One line of progress: complete bundles, outcomes, failed rollouts, the next slot.
+
+    Parameters
+    ----------
+    state : SessionState
+        The session's state (blind: codes only).
+
+    Returns
+    -------
+    str
+        The line (with the undecidable note when no pair can still be decided).
+    """
     plan = state.plan
     failed = sum(1 for e in state.active if e.status != "ok")
     text = f"complete bundles: {state.counted} of {plan.n_max}; outcomes recorded: {len(state.done)}"
@@ -221,7 +356,18 @@ def progress_line(state: SessionState) -> str:
 
 
 def undecidable_line(state: SessionState) -> str:
-    """What an operator needs when no undecided pair can be decided any more (docs/operator-guide.md)."""
+    """What an operator needs when no undecided pair can be decided any more (docs/operator-guide.md).
+
+    Parameters
+    ----------
+    state : SessionState
+        The session's state (blind: codes only).
+
+    Returns
+    -------
+    str
+        The note: the remaining bundles would only narrow the intervals, not change any decision.
+    """
     left = state.plan.n_max - state.counted
     return (f"no undecided pair can still be decided within the budget: the evaluation may stop now "
             f"(`lbmstats unblind --force`); the {left} remaining bundle(s) would only narrow the success-rate "
@@ -229,7 +375,21 @@ def undecidable_line(state: SessionState) -> str:
 
 
 def status_dict(state: SessionState, unblinded: bool = False) -> dict[str, Any]:
-    """The stable JSON view of `lbmstats status --format json` (docs/session-format.md)."""
+    """The stable JSON view of `lbmstats status --format json` (docs/session-format.md).
+
+    Parameters
+    ----------
+    state : SessionState
+        The session's state (blind: codes only).
+    unblinded : bool
+        Whether the session has been unblinded (recorded in the view).
+
+    Returns
+    -------
+    dict
+        Plan values, progress, per-code posterior mean and 95% credible interval, per-pair decisions,
+        the dependence check and the assumptions.
+    """
     plan = state.plan
     nxt = state.next_slot()
     letters = state.letters() if state.stopped else None

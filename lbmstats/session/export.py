@@ -26,12 +26,28 @@ class Export:
 
 def export_table(state: SessionState, mapping: dict[str, str], include_incomplete: bool = False,
                  key_fingerprint: str = "", log_head: str = "") -> Export:
-    """The rollout table of an unblinded session.
+    """The rollout table of an unblinded session (see the module docstring for which rows).
 
-    mapping: code -> policy from the scientist's key (checked against the session's commitment by
-    SessionStore.check_key). key_fingerprint / log_head: recorded in every row, so an export says
-    which key unblinded it and which state of the hash-chained log it was made from (log_head:
-    the hash of the unblind entry).
+    Parameters
+    ----------
+    state : SessionState
+        The session's state.
+    mapping : dict of str to str
+        Code -> policy from the scientist's key (checked against the session's commitment by
+        SessionStore.check_key).
+    include_incomplete : bool
+        Also export the bundles outside the counted prefix (they did not enter the live tests).
+    key_fingerprint : str
+        Recorded in every row: which key unblinded the table.
+    log_head : str
+        Recorded in every row: the hash of the unblind entry (which state of the hash-chained log
+        the export was made from).
+
+    Returns
+    -------
+    Export
+        The table (one row per active outcome, trial = bundle, with the session's n_max, alpha and
+        correction), the number of outcomes left out, and the mapping.
     """
     plan = state.plan
     rows = []

@@ -44,6 +44,7 @@ CODE_DIGITS = "23456789"
 
 
 def all_codes() -> list[str]:
+    """The pool of blind codes, letter then digit (A2 .. Z9, no I/O/0/1), in pool order."""
     return [a + d for a in CODE_LETTERS for d in CODE_DIGITS]
 
 
@@ -52,7 +53,18 @@ _ENCODER = json.JSONEncoder(sort_keys=True, separators=(",", ":"), ensure_ascii=
 
 def canonical(obj: Any) -> bytes:
     """The canonical JSON bytes that every hash of a session is computed over (one reused encoder:
-    json.dumps with options builds a new one per call, which dominated verification time)."""
+    json.dumps with options builds a new one per call, which dominated verification time).
+
+    Parameters
+    ----------
+    obj : Any
+        A JSON-able value (no NaN or infinity).
+
+    Returns
+    -------
+    bytes
+        UTF-8 of json.dumps(sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False).
+    """
     return _ENCODER.encode(obj).encode()
 
 
@@ -62,6 +74,7 @@ def new_secret() -> bytes:
 
 
 def new_session_id() -> str:
+    """A fresh session id: 32 hex digits from `secrets`."""
     return secrets.token_hex(16)
 
 
@@ -94,8 +107,30 @@ def _shuffle(items: Sequence[_T], stream: Iterator[int], first: int | None = Non
 
 
 def draw_codes_and_orders(secret: bytes, k: int, n_bundles: int) -> tuple[list[str], list[list[str]]]:
-    """k distinct codes (codes[i] belongs to the i-th policy as given) and, per bundle, the run
-    order: a uniformly random permutation of the sorted codes. A pure function of the secret."""
+    """k distinct codes and, per bundle, the run order: a pure function of the secret.
+
+    Parameters
+    ----------
+    secret : bytes
+        The session's 32-byte secret.
+    k : int
+        Policies; codes[i] belongs to the i-th policy as given to `plan`.
+    n_bundles : int
+        Bundles.
+
+    Returns
+    -------
+    codes : list of str
+        A partial Fisher-Yates shuffle of the pool on the stream "codes".
+    orders : list of list of str
+        Per bundle b, a uniformly random permutation of the sorted codes (stream "order|b"),
+        independent of which code is which policy.
+
+    Raises
+    ------
+    ValueError
+        k outside [1, pool size].
+    """
     pool = all_codes()
     if not 1 <= k <= len(pool):
         raise ValueError(f"k = {k} codes requested from a pool of {len(pool)}")
@@ -106,25 +141,92 @@ def draw_codes_and_orders(secret: bytes, k: int, n_bundles: int) -> tuple[list[s
 
 
 def fingerprint(secret: bytes) -> str:
+    """The key fingerprint: the first 16 hex digits of SHA-256 of a tag and the secret.
+
+    Parameters
+    ----------
+    secret : bytes
+        The session's 32-byte secret.
+
+    Returns
+    -------
+    str
+        16 hex digits (identifies a key without revealing it).
+    """
     return hashlib.sha256(b"lbmstats key fingerprint v1\0" + secret).hexdigest()[:16]
 
 
 def mapping_commitment(secret: bytes, session_id: str, mapping: dict[str, str]) -> str:
+    """Hiding and binding commitment to the code -> policy mapping (see the module docstring).
+
+    Parameters
+    ----------
+    secret : bytes
+        The session's 32-byte secret.
+    session_id : str
+        The session's id.
+    mapping : dict of str to str
+        Code -> policy.
+
+    Returns
+    -------
+    str
+        64 hex digits of SHA-256(tag + secret + canonical JSON of session_id and mapping).
+    """
     msg = canonical({"session_id": session_id, "mapping": dict(sorted(mapping.items()))})
     return hashlib.sha256(b"lbmstats mapping commitment v1\0" + secret + msg).hexdigest()
 
 
 def plan_hash(parts: dict[str, Any]) -> str:
+    """The plan hash: SHA-256 of a tag and the canonical JSON of the stored plan tables.
+
+    Parameters
+    ----------
+    parts : dict
+        The tables meta, plan, codes, bundles and schedule as stored.
+
+    Returns
+    -------
+    str
+        64 hex digits (the hash chain's first link).
+    """
     return hashlib.sha256(b"lbmstats plan v1\0" + canonical(parts)).hexdigest()
 
 
 def entry_hash(prev: str, values: Sequence[Any]) -> str:
+    """The hash of a log entry, chained to the previous one.
+
+    Parameters
+    ----------
+    prev : str
+        The previous entry's hash (the plan hash for entry 1), hex.
+    values : sequence
+        The entry's stored values in column order.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
     return hashlib.sha256(b"lbmstats entry v1\0" + bytes.fromhex(prev) + canonical(list(values))).hexdigest()
 
 
 def entry_hashes_ok(prev: str, rows: Sequence[Sequence[Any]]) -> int | None:
-    """Verify a run of stored rows (values..., hash) chained from `prev`; the index of the first
-    row whose hash does not match (or cannot be computed), None when all match."""
+    """Verify a run of stored rows (values..., hash) chained from `prev`.
+
+    Parameters
+    ----------
+    prev : str
+        The hash before the first row, hex.
+    rows : sequence of sequence
+        The stored rows, the hash last.
+
+    Returns
+    -------
+    int or None
+        The index of the first row whose hash does not match (or cannot be computed), None when
+        all match.
+    """
     enc = _ENCODER.encode
     sha = hashlib.sha256
     tag = b"lbmstats entry v1\0"
@@ -140,8 +242,34 @@ def entry_hashes_ok(prev: str, rows: Sequence[Sequence[Any]]) -> int | None:
 
 
 def countersign(secret: bytes, head: str) -> str:
+    """The countersignature at unblinding: HMAC-SHA256 keyed with the secret over the log head.
+
+    Parameters
+    ----------
+    secret : bytes
+        The session's 32-byte secret.
+    head : str
+        Hash of the last entry before the unblind entry, hex.
+
+    Returns
+    -------
+    str
+        64 hex digits (only a key holder can produce it).
+    """
     return hmac.new(secret, b"lbmstats countersign v1\0" + bytes.fromhex(head), "sha256").hexdigest()
 
 
 def same(a: str, b: str) -> bool:
+    """Constant-time comparison of two hex digests (hmac.compare_digest).
+
+    Parameters
+    ----------
+    a, b : str
+        The digests.
+
+    Returns
+    -------
+    bool
+        Whether they are equal.
+    """
     return hmac.compare_digest(str(a), str(b))

@@ -40,6 +40,30 @@ class SessionKey:
 
 def key_document(session_id: str, secret: bytes, policies: list[str], mapping: dict[str, str],
                  plan_hash: str, created_at: str, session_file: str) -> dict[str, Any]:
+    """The JSON document of a scientist's key file.
+
+    Parameters
+    ----------
+    session_id : str
+        The session's id.
+    secret : bytes
+        The 32-byte secret (stored as hex, with its fingerprint).
+    policies : list of str
+        The policies, as given to `plan`.
+    mapping : dict of str to str
+        Code -> policy.
+    plan_hash : str
+        The session's plan hash.
+    created_at : str
+        ISO-8601 UTC time of planning.
+    session_file : str
+        The session file's name.
+
+    Returns
+    -------
+    dict
+        The key document (format, version, secret, fingerprint, mapping, ...).
+    """
     return {"format": KEY_FORMAT, "version": KEY_VERSION, "session_id": session_id,
             "secret": secret.hex(), "fingerprint": integrity.fingerprint(secret),
             "policies": list(policies), "mapping": dict(sorted(mapping.items())),
@@ -54,6 +78,20 @@ def write_new_file(path: Path, data: bytes, mode: int) -> None:
     link() fails if `path` exists, so of two racing writers exactly one succeeds and the other gets
     SessionError; a reader never sees a partial file. Where the file system has no hard links the
     fallback is check-then-rename (the race is then only narrowed, not closed).
+
+    Parameters
+    ----------
+    path : Path
+        The file to create.
+    data : bytes
+        Its contents.
+    mode : int
+        Its permissions (0o600 for a key).
+
+    Raises
+    ------
+    SessionError
+        `path` exists.
     """
     fd, tmp = temp_file_beside(path, mode)
     try:
@@ -67,7 +105,20 @@ def write_new_file(path: Path, data: bytes, mode: int) -> None:
 
 
 def publish_new(tmp: Path, path: Path) -> None:
-    """Give the finished file `tmp` the name `path`, refusing if `path` exists (see write_new_file)."""
+    """Give the finished file `tmp` the name `path`, refusing if `path` exists (see write_new_file).
+
+    Parameters
+    ----------
+    tmp : Path
+        The finished temp file, in the same folder.
+    path : Path
+        The name to give it.
+
+    Raises
+    ------
+    SessionError
+        `path` exists.
+    """
     try:
         os.link(tmp, path)
     except FileExistsError:
@@ -93,11 +144,42 @@ def _fsync_dir(d: Path) -> None:
 
 
 def write_key(path: Path, doc: dict[str, Any]) -> None:
+    """Write a key document to a new file readable by its owner only (0600); never overwrites.
+
+    Parameters
+    ----------
+    path : Path
+        The key file.
+    doc : dict
+        From `key_document`.
+
+    Raises
+    ------
+    SessionError
+        `path` exists.
+    """
     write_new_file(path, (json.dumps(doc, indent=2) + "\n").encode(), 0o600)
 
 
 def load_key(path: str | os.PathLike[str]) -> SessionKey:
-    """Read and check a key file; every problem is one SessionError line naming the file."""
+    """Read and check a key file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The key file.
+
+    Returns
+    -------
+    SessionKey
+        Session id, secret, policies, mapping, plan hash and creation time.
+
+    Raises
+    ------
+    SessionError
+        One line naming the file: missing, unreadable, foreign, of another version, or damaged
+        (including a fingerprint that does not match the secret).
+    """
     p = Path(path)
     try:
         raw = p.read_bytes()

@@ -33,7 +33,31 @@ class _Quit(Exception):
 
 def run_live(store: SessionStore, console: Console, evaluator: str, station: str,
              continue_after_stop: bool = False, ask: Callable[[str], str] = input) -> int:
-    """Run the loop until the session finishes or the operator quits; returns the exit code (0)."""
+    """Run the live loop of `lbmstats sequential` until the session finishes or the operator quits.
+
+    Each rollout's outcome is saved (hash-chained) before the next is asked for; quitting
+    (q, Ctrl-C, end of input) loses no acknowledged entry.
+
+    Parameters
+    ----------
+    store : SessionStore
+        The open session.
+    console : rich.console.Console
+        Where to print.
+    evaluator : str
+        The operator, recorded in every entry.
+    station : str
+        The station, recorded in every entry (undo retracts this station's last entry).
+    continue_after_stop : bool
+        Keep recording after every pair is decided (extra data that cannot change the decisions).
+    ask : callable
+        Reads one answer given a prompt (default `input`).
+
+    Returns
+    -------
+    int
+        The exit code (0).
+    """
     # Ctrl-C must quit cleanly even when the process inherited SIGINT as ignored (a program started
     # in the background by a non-interactive shell does): restore Python's KeyboardInterrupt handler.
     if threading.current_thread() is threading.main_thread():

@@ -33,13 +33,40 @@ MAX_POLICIES = 20
 
 
 def default_key_path(session_path: str | os.PathLike[str]) -> Path:
-    """session.lbms -> session.key (beside it; hand it to the scientist, not to operators)."""
+    """Where the key file of a session goes by default: session.lbms -> session.key beside it.
+
+    Parameters
+    ----------
+    session_path : str or os.PathLike
+        The session file.
+
+    Returns
+    -------
+    Path
+        The key file's path (hand it to the scientist, not to operators).
+    """
     p = Path(session_path)
     return p.with_suffix(".key") if p.suffix.lower() != ".key" else p.with_name(p.name + ".key")
 
 
 def load_rubric(path: str | os.PathLike[str]) -> list[str]:
-    """Milestone names from a YAML/JSON file: a list of names, or a mapping with key `milestones`."""
+    """Milestone names from a YAML/JSON file: a list of names, or a mapping with key `milestones`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The rubric file (entries may be names or mappings with a ``name``).
+
+    Returns
+    -------
+    list of str
+        The milestone names, stripped, in file order.
+
+    Raises
+    ------
+    SessionError
+        No such file, not YAML/JSON, empty, an empty name, or a name twice.
+    """
     p = Path(path)
     try:
         data = yaml.safe_load(p.read_text())
@@ -68,7 +95,25 @@ def load_rubric(path: str | os.PathLike[str]) -> list[str]:
 
 
 def load_initial_conditions(path: str | os.PathLike[str], n_bundles: int) -> list[str]:
-    """Initial-condition ids, one per bundle: a text file (one id a line) or a YAML/JSON list."""
+    """Initial-condition ids, one per bundle: a text file (one id a line, # comments) or a YAML/JSON list.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    n_bundles : int
+        Bundles of the session; the first n_bundles ids are used.
+
+    Returns
+    -------
+    list of str
+        One id per bundle.
+
+    Raises
+    ------
+    SessionError
+        Unreadable, an empty or repeated id, or fewer ids than bundles.
+    """
     p = Path(path)
     try:
         text = p.read_text()
@@ -99,7 +144,20 @@ def load_initial_conditions(path: str | os.PathLike[str], n_bundles: int) -> lis
 
 def bonferroni_alpha(alpha: float, k: int) -> float:
     """Per-pair level: the family-wise alpha split over the k(k-1)/2 pairs
-    (:func:`lbmstats.multiplicity.bonferroni_pair_level`)."""
+    (`lbmstats.multiplicity.bonferroni_pair_level`).
+
+    Parameters
+    ----------
+    alpha : float
+        Family-wise error rate of the session's pairwise tests.
+    k : int
+        Policies in the session.
+
+    Returns
+    -------
+    float
+        alpha / (k(k-1)/2).
+    """
     return bonferroni_pair_level(alpha, k)
 
 
@@ -110,9 +168,47 @@ def make_plan(path: str | os.PathLike[str], policies: Sequence[str], task: str, 
               secret: bytes | None = None) -> dict[str, Any]:
     """Create the session file and the key file; returns the (JSON-able) plan values stored.
 
-    key_path: where the scientist's key goes (default: default_key_path(path)); both files are
-    created exclusively (never over an existing file). secret: only for audits and tests that must
-    re-create a plan; by default 32 fresh bytes from `secrets`.
+    Both files are created exclusively (never over an existing file), and nothing is left behind
+    when writing fails.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The operator's session file.
+    policies : sequence of str
+        The policies compared (2 to MAX_POLICIES distinct names); each gets a blind code.
+    task : str
+        The task evaluated.
+    n_bundles : int
+        n_max: bundles (one rollout of every policy each, in a random order) at most.
+    alpha : float
+        Family-wise error rate over the k(k-1)/2 pairwise Lai tests.
+    rubric : sequence of str or None
+        Milestone names (task completion is the fraction reached); None for success only.
+    initial_conditions : sequence of str or None
+        One initial-condition id per bundle; default ic-001, ic-002, ...
+    condition : str
+        The evaluation condition recorded in the plan.
+    mode : {"strict", "per-direction"}
+        Lai calibration: strict bounds P(a>b) + P(b>a) under the null; per-direction each side.
+    correction : {"bonferroni", "holm", "shaffer"}
+        The family-wise correction; every pair starts at the Bonferroni level alpha/(k(k-1)/2)
+        with the boundary frozen for n_max = n_bundles.
+    key_path : str or os.PathLike or None
+        Where the scientist's key goes (default: `default_key_path(path)`).
+    secret : bytes or None
+        Only for audits and tests that must re-create a plan; by default 32 fresh bytes from `secrets`.
+
+    Returns
+    -------
+    dict
+        The plan (policies, n_max, alpha, alpha_pair, boundary, c, type_one_error, commitments,
+        correction, ...), with plan_hash and key_path.
+
+    Raises
+    ------
+    SessionError
+        Bad arguments, an existing file, or a write that fails.
     """
     from lbmstats.lai import LaiTest
     from lbmstats.session.keyfile import key_document, write_key

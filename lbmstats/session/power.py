@@ -67,6 +67,7 @@ class PowerResult:
         return self.p_a_better + self.p_b_better
 
     def to_dict(self) -> dict[str, Any]:
+        """The result as a JSON-ready dict (the fields, with p_correct, p_wrong and p_decide; no stopping pmf)."""
         return {"p_a": self.p_a, "p_b": self.p_b, "n_max": self.n_max, "policies": self.k,
                 "alpha": self.alpha, "alpha_pair": self.alpha_pair, "c": self.c,
                 "type_one_error": self.type_one_error, "p_a_better": self.p_a_better,
@@ -87,7 +88,36 @@ def _check(p_a: float, p_b: float, k: int, alpha: float) -> None:
 
 def pair_power(p_a: float, p_b: float, n_max: int, k: int = 2, alpha: float = 0.05,
                mode: Mode = "strict") -> PowerResult:
-    """Exact operating characteristics of one pair in a session of k policies and n_max bundles."""
+    """Exact operating characteristics of one pair in a session of k policies and n_max bundles.
+
+    The pair's Lai test is calibrated exactly as `lbmstats plan` does; the probabilities come from
+    the exact dynamic program of `LaiTest.operating_characteristics` (no simulation).
+
+    Parameters
+    ----------
+    p_a, p_b : float
+        True success rates of the two policies (independent Bernoulli outcomes per bundle).
+    n_max : int
+        The session's budget of bundles (paired trials).
+    k : int
+        Policies in the session; the pair is tested at the Bonferroni level alpha / (k(k-1)/2).
+    alpha : float
+        Family-wise error rate of the session's pairwise tests.
+    mode : {"strict", "per-direction"}
+        Lai calibration: strict bounds P(a>b) + P(b>a) under the null; per-direction bounds each side.
+
+    Returns
+    -------
+    PowerResult
+        P(declare a>b), P(declare b>a), P(undecided) within n_max, E[bundles until the pair stops]
+        (n_max when undecided), the stopping-time pmf, the calibrated boundary c and its exact
+        Type-I error.
+
+    Raises
+    ------
+    SessionError
+        A rate outside [0, 1], k < 2, alpha outside (0, 1), or n_max < 1.
+    """
     from lbmstats.lai import LaiTest
 
     _check(p_a, p_b, k, alpha)
@@ -106,10 +136,39 @@ def pair_power(p_a: float, p_b: float, n_max: int, k: int = 2, alpha: float = 0.
 def least_n_max(p_a: float, p_b: float, target: float, k: int = 2, alpha: float = 0.05,
                 mode: Mode = "strict", limit: int = 5000, confirm_window: int = 10,
                 progress: Callable[[int], None] | None = None) -> PowerResult:
-    """The smallest n_max whose P(declare the better policy) >= target (see module docstring).
+    """The smallest n_max whose P(declare the truly better policy better) >= target.
 
-    Raises SessionError when p_a == p_b (no power to find) or when even `limit` bundles do not
-    reach the target. `progress(n)` is called with every n_max evaluated.
+    Power is not exactly monotone in n_max (each n_max has its own calibrated boundary): the search
+    doubles, bisects, then checks every n_max in the `confirm_window` below the answer.
+
+    Parameters
+    ----------
+    p_a, p_b : float
+        True success rates of the two policies (independent Bernoulli outcomes per bundle).
+    target : float
+        The power to reach, in (0, 1).
+    k : int
+        Policies in the session; the pair is tested at the Bonferroni level alpha / (k(k-1)/2).
+    alpha : float
+        Family-wise error rate of the session's pairwise tests.
+    mode : {"strict", "per-direction"}
+        Lai calibration: strict bounds P(a>b) + P(b>a) under the null; per-direction bounds each side.
+    limit : int
+        The largest n_max tried.
+    confirm_window : int
+        How many smaller n_max are checked below the bisection's answer.
+    progress : callable or None
+        Called with every n_max evaluated.
+
+    Returns
+    -------
+    PowerResult
+        The operating characteristics at the n_max found (exact, as `pair_power`).
+
+    Raises
+    ------
+    SessionError
+        p_a == p_b (no power to find), bad arguments, or even `limit` bundles do not reach the target.
     """
     _check(p_a, p_b, k, alpha)
     if not 0 < target < 1:
@@ -168,6 +227,7 @@ class SessionPower:
     expected_bundles_se: float
 
     def to_dict(self) -> dict[str, Any]:
+        """The result as a JSON-ready dict, with ``method: seeded simulation``, the sessions simulated and the seed."""
         return {"p": list(self.p), "n_max": self.n_max, "alpha": self.alpha, "correction": self.correction,
                 "mode": self.mode, "method": "seeded simulation", "sessions": self.n_sessions, "seed": self.seed,
                 "pairs": self.pairs, "p_all_decided": self.p_all_decided, "p_all_decided_se": self.p_all_decided_se,
@@ -200,7 +260,41 @@ def _check_session(p: Any, alpha: float, correction: str, n_sessions: int) -> tu
 
 def session_power(p: Any, n_max: int, alpha: float = 0.05, correction: Correction = "holm", mode: Mode = "strict",
                   n_sessions: int = 20000, seed: int = 0) -> SessionPower:
-    """Per pair and full-ranking power of a whole session (see SessionPower)."""
+    """Per-pair and full-ranking power of a whole session, by seeded simulation.
+
+    Every simulated session runs all pairs' sequential tests under `correction` (lbmstats.sequential_family);
+    each estimate comes with its Monte Carlo standard error. Under bonferroni the pairs are
+    independent tests and each pair also gets its exact DP values (``exact_*``).
+
+    Parameters
+    ----------
+    p : sequence of float
+        True success rate of each policy (at least 2).
+    n_max : int
+        The session's budget of bundles.
+    alpha : float
+        Family-wise error rate of the session's pairwise tests.
+    correction : {"bonferroni", "holm", "shaffer"}
+        The sequential family-wise correction over the pairs.
+    mode : {"strict", "per-direction"}
+        Lai calibration: strict bounds P(a>b) + P(b>a) under the null; per-direction bounds each side.
+    n_sessions : int
+        Sessions simulated (>= 2).
+    seed : int
+        Seed of the simulation (recorded in the result).
+
+    Returns
+    -------
+    SessionPower
+        Per pair p_decide, p_correct, p_wrong and expected bundles; P(every pair decided),
+        P(full ranking: every pair decided in its true direction), E[bundles until every pair is
+        decided]; all with standard errors.
+
+    Raises
+    ------
+    SessionError
+        Bad rates, alpha, correction, n_max or n_sessions.
+    """
     from lbmstats.sequential_family import simulate_family
 
     rates = _check_session(p, alpha, correction, n_sessions)
@@ -224,9 +318,43 @@ def session_power(p: Any, n_max: int, alpha: float = 0.05, correction: Correctio
 def least_n_max_session(p: Any, target: float, alpha: float = 0.05, correction: Correction = "holm",
                         mode: Mode = "strict", n_sessions: int = 5000, seed: int = 0, limit: int = 2000,
                         progress: Callable[[int], None] | None = None) -> SessionPower:
-    """Smallest n_max whose simulated P(full ranking) >= target: doubling, then bisection, every
-    n_max simulated with the same seed (common random numbers). The result is a simulation
-    estimate (its SE is reported); P(full ranking) is only nearly monotone in n_max."""
+    """Smallest n_max whose simulated P(full ranking) >= target.
+
+    Doubling, then bisection, every n_max simulated with the same seed (common random numbers).
+    The result is a simulation estimate (its SE is reported); P(full ranking) is only nearly
+    monotone in n_max, and no window below the answer is checked.
+
+    Parameters
+    ----------
+    p : sequence of float
+        True success rate of each policy (all different).
+    target : float
+        P(full ranking) to reach, in (0, 1).
+    alpha : float
+        Family-wise error rate of the session's pairwise tests.
+    correction : {"bonferroni", "holm", "shaffer"}
+        The sequential family-wise correction over the pairs.
+    mode : {"strict", "per-direction"}
+        Lai calibration: strict bounds P(a>b) + P(b>a) under the null; per-direction bounds each side.
+    n_sessions : int
+        Sessions simulated per n_max.
+    seed : int
+        Seed of every simulation.
+    limit : int
+        The largest n_max tried.
+    progress : callable or None
+        Called with every n_max evaluated.
+
+    Returns
+    -------
+    SessionPower
+        The simulated session at the n_max found.
+
+    Raises
+    ------
+    SessionError
+        Equal rates, bad arguments, or even `limit` bundles do not reach the target.
+    """
     rates = _check_session(p, alpha, correction, n_sessions)
     if not 0 < target < 1:
         raise SessionError(f"--target-power must be in (0, 1) (got {target})")

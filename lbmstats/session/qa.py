@@ -46,6 +46,7 @@ class Kappa:
     n: int
 
     def to_dict(self) -> dict[str, Any]:
+        """The kappa as a JSON-ready dict (kappa, se and interval None when undefined)."""
         return {"kappa": self.kappa, "se": self.se,
                 "interval": None if self.interval is None else list(self.interval),
                 "observed_agreement": self.observed_agreement, "chance_agreement": self.chance_agreement,
@@ -57,7 +58,25 @@ def cohens_kappa(x: Sequence[bool] | npt.NDArray[np.bool_], y: Sequence[bool] | 
     """Cohen's kappa of paired binary labels x (rater 1) and y (rater 2).
 
     kappa = (p_o - p_e) / (1 - p_e) with p_o the observed agreement and p_e = sum_i p_i. p_.i the
-    agreement expected from the raters' marginals. Var(kappa) from Fleiss, Cohen & Everitt (1969).
+    agreement expected from the raters' marginals. Var(kappa) from Fleiss, Cohen & Everitt (1969)
+    (the large-sample variance, not the variance under the null kappa = 0).
+
+    Parameters
+    ----------
+    x, y : sequence of bool
+        The two raters' labels of the same items, in the same order.
+    level : float
+        Confidence level of the normal (Wald) interval kappa +- z se, clipped to [-1, 1].
+
+    Returns
+    -------
+    Kappa
+        kappa, se and interval (all None when p_e = 1: both raters constant and equal), p_o, p_e, n.
+
+    Raises
+    ------
+    SessionError
+        No labels, or different numbers of labels.
     """
     xb = np.asarray(x, dtype=bool)
     yb = np.asarray(y, dtype=bool)
@@ -94,6 +113,7 @@ class Rate:
         return self.discrepant / self.n if self.n else None
 
     def to_dict(self) -> dict[str, Any]:
+        """The rate as a JSON-ready dict (discrepant, n, rate and its Clopper-Pearson interval; None when n = 0)."""
         return {"discrepant": self.discrepant, "n": self.n, "rate": self.rate,
                 "interval": None if self.interval is None else list(self.interval)}
 
@@ -119,6 +139,7 @@ class QAResult:
     level: float
 
     def to_dict(self) -> dict[str, Any]:
+        """The QA result as a JSON-ready dict (the `lbmstats qa --format json` document)."""
         corr = []
         for rec in self.corrections.to_dict(orient="records"):
             corr.append({k: (v.item() if isinstance(v, np.generic) else v) for k, v in rec.items()})
@@ -131,6 +152,18 @@ class QAResult:
 
 
 def read_for_qa(path: str | os.PathLike[str]) -> pd.DataFrame:
+    """A rollout table for `compare_raters`, validated (`lbmstats.schema.read_rollouts`).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The rollout table.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The table, with its path in ``attrs["source"]``.
+    """
     from lbmstats.schema import read_rollouts
 
     df = read_rollouts(path)
@@ -140,7 +173,33 @@ def read_for_qa(path: str | os.PathLike[str]) -> pd.DataFrame:
 
 def compare_raters(primary: pd.DataFrame, review: pd.DataFrame, key: Sequence[str] | None = None,
                    level: float = 0.95, sources: tuple[str, str] = ("primary", "review")) -> QAResult:
-    """Agreement of `review` with `primary` on the ok rollouts present in both (see module doc)."""
+    """Agreement of `review` with `primary` on the ok rollouts present in both (see module docstring).
+
+    Parameters
+    ----------
+    primary, review : pandas.DataFrame
+        Rollout tables of the first and second rater; only rows with status ok are compared.
+    key : sequence of str or None
+        Columns identifying a rollout in both tables; default those of domain, condition, task,
+        policy, trial that both have.
+    level : float
+        Confidence level of every interval, in (0, 1).
+    sources : tuple of (str, str)
+        Names of the two tables, for messages.
+
+    Returns
+    -------
+    QAResult
+        Discrepancy rates of success labels (exact Clopper-Pearson interval) and of milestone answers
+        (pooled over rollouts; the interval treats answers as independent, so it is approximate),
+        Cohen's kappa of each, and the rollouts to correct.
+
+    Raises
+    ------
+    SessionError
+        A bad level, a missing key column, a rollout twice in one table, no rollout in common, or
+        different numbers of milestone answers for one rollout.
+    """
     if not 0 < level < 1:
         raise SessionError(f"--level must be in (0, 1) (got {level})")
     keys = list(key) if key else [c for c in DEFAULT_KEY if c in primary.columns and c in review.columns]
@@ -204,6 +263,15 @@ def compare_raters(primary: pd.DataFrame, review: pd.DataFrame, key: Sequence[st
 
 
 def render_qa(res: QAResult, console: Console) -> None:
+    """Print the QA result as tables: rates with intervals, kappas, and the rollouts to correct.
+
+    Parameters
+    ----------
+    res : QAResult
+        From `compare_raters`.
+    console : rich.console.Console
+        Where to print (table values are printed as data, never markup).
+    """
     from rich.table import Table
     from rich.text import Text
 

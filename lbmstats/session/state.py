@@ -54,7 +54,21 @@ def sequential_pair_test(xa: npt.ArrayLike, xb: npt.ArrayLike, boundary: npt.NDA
     Pair i is discordant when xa[i] != xb[i]; after the n-th discordant pair with w wins for one
     side, the test stops for that side when boundary[n-1] > 0 and w >= boundary[n-1]. Concordant
     pairs use budget but cannot stop the test (the state does not move). Vectorised: cumulative
-    sums against the boundary: lbmstats.lai.first_crossing, the rule LaiTest.run uses.
+    sums against the boundary (`lbmstats.stopping_rule.first_crossing`, the rule LaiTest.run uses).
+
+    Parameters
+    ----------
+    xa, xb : array_like of bool
+        Success of policy a and of policy b in each bundle, in bundle order.
+    boundary : numpy.ndarray of int
+        k*(n) per discordant count n = 1, 2, ...: the wins one side needs to be declared better
+        (0: no stop possible at that n), calibrated for the pair's level.
+
+    Returns
+    -------
+    PairOutcome
+        The decision ("a>b", "b>a" or "undecided"), the bundle it stopped at, the paired
+        observations used, and the discordant count and wins at that point.
     """
     xa = np.asarray(xa, dtype=bool)
     xb = np.asarray(xb, dtype=bool)
@@ -69,8 +83,22 @@ def sequential_pair_test(xa: npt.ArrayLike, xb: npt.ArrayLike, boundary: npt.NDA
 def wins_needed(n: int, wins: int, remaining: int, boundary: npt.NDArray[np.int64]) -> int | None:
     """Fewest further discordant wins in a row that would let a side with `wins` of `n` stop.
 
-    Only the `remaining` bundles of the budget are available; None when no run of wins within
-    them reaches the boundary (that side can no longer be declared better).
+    Parameters
+    ----------
+    n : int
+        Discordant pairs so far.
+    wins : int
+        That side's wins among them.
+    remaining : int
+        Bundles left in the budget (each can add at most one discordant win).
+    boundary : numpy.ndarray of int
+        The pair's boundary k*(n) (see `sequential_pair_test`).
+
+    Returns
+    -------
+    int or None
+        The number of wins, or None when no run of wins within the remaining bundles reaches the
+        boundary (that side can no longer be declared better).
     """
     if remaining <= 0:
         return None
@@ -165,6 +193,20 @@ class SessionState:
                                         for p in self.pairs)
 
     def slot_open(self, bundle: int, code: str) -> bool:
+        """Whether the slot still needs an ok outcome.
+
+        Parameters
+        ----------
+        bundle : int
+            The bundle (1-based).
+        code : str
+            The blind code.
+
+        Returns
+        -------
+        bool
+            True unless the slot has an active outcome with status ok.
+        """
         return (bundle, code) not in self.done
 
     def next_slot(self) -> Slot | None:
@@ -178,10 +220,24 @@ class SessionState:
         return None
 
     def attempts(self, bundle: int, code: str) -> list[Entry]:
-        """Active outcomes of one slot (failed attempts, then possibly the ok one)."""
+        """Active outcomes of one slot (failed attempts, then possibly the ok one), in log order.
+
+        Parameters
+        ----------
+        bundle : int
+            The bundle (1-based).
+        code : str
+            The blind code.
+
+        Returns
+        -------
+        list of Entry
+            The slot's active outcome entries.
+        """
         return [e for e in self.active if e.bundle == bundle and e.code == code]
 
     def separated_pairs(self) -> list[tuple[str, str]]:
+        """The pairs of blind codes whose test has decided, (a, b) with a < b in plan order."""
         return [(p.a, p.b) for p in self.pairs if p.decided]
 
     def letters(self) -> dict[str, str]:
@@ -193,6 +249,18 @@ class SessionState:
 
 
 def active_outcomes(entries: tuple[Entry, ...] | list[Entry]) -> list[Entry]:
+    """The outcome entries that no later undo entry retracts, in log order.
+
+    Parameters
+    ----------
+    entries : tuple or list of Entry
+        The log.
+
+    Returns
+    -------
+    list of Entry
+        The active outcome entries.
+    """
     undone = {e.target for e in entries if e.kind == "undo"}
     return [e for e in entries if e.kind == "outcome" and e.id not in undone]
 
@@ -202,6 +270,25 @@ def family_outcomes(plan: Plan, x: npt.NDArray[np.bool_], col: dict[str, int]) -
 
     The runner is lbmstats.sequential_family.run_family (the one compare uses); its first level's
     boundary must be the one frozen in the plan, or the session refuses to continue.
+
+    Parameters
+    ----------
+    plan : Plan
+        The session's plan (codes, pairs, alpha, correction, mode, frozen boundary).
+    x : numpy.ndarray of bool
+        (m, k) successes of the m counted bundles, one column per code.
+    col : dict of str to int
+        Code -> column of `x`.
+
+    Returns
+    -------
+    list of FamilyPairOutcome
+        One per plan pair, in plan order: decision, stopping bundle, counts, level and boundary.
+
+    Raises
+    ------
+    SessionError
+        The plan's frozen boundary differs from this version's calibration.
     """
     from lbmstats.sequential_family import Ladder, ladder, run_family
 
@@ -220,7 +307,21 @@ def family_outcomes(plan: Plan, x: npt.NDArray[np.bool_], col: dict[str, int]) -
 
 
 def compute_state(plan: Plan, entries: list[Entry] | tuple[Entry, ...]) -> SessionState:
-    """Replay the log against the plan (see the module docstring for the rules)."""
+    """Replay the log against the plan (see the module docstring for the rules).
+
+    Parameters
+    ----------
+    plan : Plan
+        The session's plan.
+    entries : list or tuple of Entry
+        The whole append-only log, in order.
+
+    Returns
+    -------
+    SessionState
+        Done slots, complete bundles, the counted prefix m, every pair's test state and each code's
+        summary over the counted bundles.
+    """
     entries = tuple(entries)
     active = active_outcomes(entries)
     done: dict[tuple[int, str], Entry] = {}

@@ -91,6 +91,7 @@ _INSERT_ENTRY = f"INSERT INTO entries ({', '.join(_COLUMNS)}, hash) VALUES ({', 
 
 
 def utc_now() -> str:
+    """The current time as ISO-8601 UTC with microseconds (every time a session stores)."""
     return datetime.now(timezone.utc).isoformat(timespec="microseconds")
 
 
@@ -123,11 +124,37 @@ def create_session(path: str | os.PathLike[str], plan: dict[str, Any], codes: Se
                    write_key: Callable[[str], Path]) -> str:
     """Write a new session file atomically and never over an existing file; returns the plan hash.
 
-    plan: JSON-able plan values (see plan.make_plan); codes: the blind codes (no mapping: that is
-    in the key). The file is built under a temp name; then `write_key(plan_hash)` creates the key
-    file (exclusively) and the session file is hard-linked into place, which fails if the name
-    exists (two racing `plan` runs: exactly one succeeds). If the session cannot be published the
-    key just written is removed again.
+    The file is built under a temp name; then `write_key(plan_hash)` creates the key file
+    (exclusively) and the session file is hard-linked into place, which fails if the name exists
+    (two racing `plan` runs: exactly one succeeds). If the session cannot be published the key just
+    written is removed again.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The session file.
+    plan : dict
+        JSON-able plan values (see plan.make_plan).
+    codes : sequence of str
+        The blind codes (no mapping: that is in the key).
+    initial_conditions : sequence of str
+        One initial-condition id per bundle.
+    schedule : sequence of sequence of str
+        Per bundle the run order of the codes.
+    session_id : str
+        The session's id.
+    write_key : callable
+        Creates the key file given the plan hash; returns its path.
+
+    Returns
+    -------
+    str
+        The plan hash (first link of the entry hash chain).
+
+    Raises
+    ------
+    SessionError
+        `path` exists.
     """
     from lbmstats.session.keyfile import publish_new
 
@@ -357,16 +384,29 @@ class SessionStore:
         return self._last_id(), self._head
 
     def hash_of(self, entry_id: int) -> str | None:
-        """The verified hash of entry `entry_id` (0: the plan hash); None if there is no such entry."""
+        """The verified hash of an entry.
+
+        Parameters
+        ----------
+        entry_id : int
+            The entry (0: the plan hash).
+
+        Returns
+        -------
+        str or None
+            Its hash, hex; None if there is no such entry.
+        """
         if entry_id == 0:
             return self.plan.plan_hash
         ids = [e.id for e in self.entries()]
         return self._hashes[ids.index(entry_id)] if entry_id in ids else None
 
     def state(self) -> SessionState:
+        """The session's state: `compute_state` of the plan and the verified log."""
         return compute_state(self.plan, self.entries())
 
     def unblind_entries(self) -> list[Entry]:
+        """The log's unblind entries, in order."""
         return [e for e in self.entries() if e.kind == "unblind"]
 
     def events(self) -> list[dict[str, Any]]:
@@ -375,6 +415,7 @@ class SessionStore:
                  "detail": json.loads(e.note) if e.note else None} for e in self.unblind_entries()]
 
     def unblinded(self) -> bool:
+        """Whether the log has an unblind entry."""
         return any(e.kind == "unblind" for e in self.entries())
 
     # ------------------------------------------------------------------ writing
@@ -408,12 +449,47 @@ class SessionStore:
                started_at: str | None = None, duration_s: float | None = None,
                continue_after_stop: bool = False, note: str | None = None
                ) -> tuple[Entry, SessionState, SessionState]:
-        """Append one outcome; returns (entry, state before, state after).
+        """Append one outcome (hash-chained, in one write transaction); nothing is written on error.
 
-        Raises SessionError, writing nothing, for: a bundle outside 1..n_max, an unknown code, a
-        slot that already has an ok outcome, an ok outcome without success or with the wrong number
-        of milestone answers, a duration that is not a finite number >= 0, a stopped session unless
-        continue_after_stop, and a log that fails verification.
+        Parameters
+        ----------
+        bundle : int
+            The bundle, 1..n_max.
+        code : str
+            The blind code rolled out.
+        status : str
+            ok, infra_failure or invalid (only ok outcomes enter the tests; the others leave the slot open).
+        success : bool or None
+            The success answer (required for ok, absent otherwise).
+        milestones : sequence of bool or None
+            One answer per rubric milestone (ok outcomes of a session with a rubric).
+        evaluator : str
+            The operator.
+        station : str
+            The station.
+        started_at : str or None
+            ISO-8601 start of the rollout.
+        duration_s : float or None
+            Duration of the rollout, s (finite, >= 0).
+        continue_after_stop : bool
+            Allow recording after every pair is decided.
+        note : str or None
+            Free text kept with the entry.
+
+        Returns
+        -------
+        entry : Entry
+            The appended entry.
+        before, after : SessionState
+            The state before and after it.
+
+        Raises
+        ------
+        SessionError
+            A bundle outside 1..n_max, an unknown code or status, a slot that already has an ok
+            outcome, an ok outcome without success or with the wrong number of milestone answers, a
+            duration that is not a finite number >= 0, a stopped session unless continue_after_stop,
+            and a log that fails verification.
         """
         plan = self.plan
         if not isinstance(bundle, (int, np.integer)) or isinstance(bundle, bool) or not 1 <= bundle <= plan.n_max:
@@ -465,7 +541,26 @@ class SessionStore:
                   ) -> tuple[Entry, Entry, SessionState]:
         """Retract the most recent active outcome (of `station`, if given) by appending an undo entry.
 
-        Returns (undo entry, the retracted entry, state after).
+        Parameters
+        ----------
+        evaluator : str
+            The operator.
+        station : str or None
+            Retract this station's last outcome; None: the session's last.
+
+        Returns
+        -------
+        undo : Entry
+            The undo entry.
+        target : Entry
+            The retracted entry (it stays in the log).
+        after : SessionState
+            The state after the undo.
+
+        Raises
+        ------
+        SessionError
+            Nothing to undo, or a log that fails verification.
         """
         with self._write() as cur:
             entries = self._read_entries(cur)
@@ -484,9 +579,21 @@ class SessionStore:
 
     # ------------------------------------------------------------------ the key
     def check_key(self, key: SessionKey) -> None:
-        """Refuse (SessionError) unless `key` (keyfile.SessionKey) is this session's key and the
-        session's plan is the one the key was made with: fingerprint, mapping commitment, plan hash,
-        and the codes and run orders re-derived from the key's secret."""
+        """Refuse unless `key` is this session's key and the plan is the one the key was made with.
+
+        Checked: fingerprint, mapping commitment, plan hash, and the codes and run orders re-derived
+        from the key's secret.
+
+        Parameters
+        ----------
+        key : SessionKey
+            The scientist's key (`keyfile.load_key`).
+
+        Raises
+        ------
+        SessionError
+            The first check that fails, naming the file.
+        """
         plan = self.plan
         if key.session_id != plan.session_id or not integrity.same(key.fingerprint, plan.key_fingerprint):
             raise SessionError(f"{key.path}: this key belongs to another session (key fingerprint {key.fingerprint}; "
@@ -505,8 +612,21 @@ class SessionStore:
             raise SessionError(f"{key.path}: the mapping or the run orders do not follow from the key's secret")
 
     def check_countersigns(self, key: SessionKey) -> None:
-        """Each earlier unblind entry carries HMAC(secret, hash of the entry before it): with the key,
-        a rewrite of the log before an unblinding is detected even if the chain was recomputed."""
+        """Check each earlier unblind entry's HMAC(secret, hash of the entry before it).
+
+        With the key, a rewrite of the log before an unblinding is detected even if the hash chain was
+        recomputed.
+
+        Parameters
+        ----------
+        key : SessionKey
+            The scientist's key (`keyfile.load_key`).
+
+        Raises
+        ------
+        SessionError
+            A countersignature does not match.
+        """
         entries = self.entries()
         for i, e in enumerate(entries):
             if e.kind != "unblind":
@@ -524,10 +644,30 @@ class SessionStore:
                 before_commit: Callable[[Entry, str], None]) -> Entry:
         """Check the key and append the countersigned unblind entry, in one write transaction.
 
-        prepare(state of the log as it is in the transaction) returns the entry's detail (it may
-        refuse with SessionError); before_commit(entry, its hash) runs before COMMIT (the export is
-        written there). If either fails nothing is logged: the unblinding is in the log exactly
+        If `prepare` or `before_commit` fails nothing is logged: the unblinding is in the log exactly
         when the export was written.
+
+        Parameters
+        ----------
+        key : SessionKey
+            The scientist's key (`keyfile.load_key`).
+        evaluator : str
+            Who unblinds.
+        prepare : callable
+            Given the state of the log as it is in the transaction, returns the entry's detail (it may
+            refuse with SessionError).
+        before_commit : callable
+            Called with (entry, its hash) before COMMIT (the export is written there).
+
+        Returns
+        -------
+        Entry
+            The unblind entry.
+
+        Raises
+        ------
+        SessionError
+            The key does not belong, a countersignature fails, or `prepare` refuses.
         """
         self.check_key(key)
         with self._write() as cur:
@@ -544,6 +684,7 @@ class SessionStore:
         return entry
 
     def close(self) -> None:
+        """Close the session file's database connection."""
         self.con.close()
 
     def __enter__(self) -> "SessionStore":
