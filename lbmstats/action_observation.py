@@ -70,7 +70,18 @@ LAYOUT_1_OBJECTS_DIM = 72  # 8 scenario-ordered slots of xyz + rot6d
 
 
 def describe_layout(objects_dim: int) -> str:
-    """Human name of the observation layout an objects vector of `objects_dim` floats has."""
+    """Human name of the observation layout an objects vector of `objects_dim` floats has.
+
+    Parameters
+    ----------
+    objects_dim : int
+        Width of the objects vector.
+
+    Returns
+    -------
+    str
+        "layout 2 (... slots, ... floats)", "layout 1 (...)" or "an unknown layout (...)".
+    """
     if objects_dim == OBJECTS_DIM:
         return f"layout {OBS_LAYOUT_VERSION} ({N_SLOTS} station-wide object slots, {OBJECTS_DIM} floats)"
     if objects_dim == LAYOUT_1_OBJECTS_DIM:
@@ -79,7 +90,23 @@ def describe_layout(objects_dim: int) -> str:
 
 
 def slot_of(name: str) -> int:
-    """Index of object `name` in OBJECT_VOCABULARY (KeyError naming the vocabulary if absent)."""
+    """Index of object `name` in OBJECT_VOCABULARY (its slot in every scene).
+
+    Parameters
+    ----------
+    name : str
+        An object name.
+
+    Returns
+    -------
+    int
+        The slot index.
+
+    Raises
+    ------
+    KeyError
+        The name has no slot (the message names the vocabulary).
+    """
     try:
         return OBJECT_VOCABULARY.index(name)
     except ValueError:
@@ -87,7 +114,23 @@ def slot_of(name: str) -> int:
 
 
 def encode_objects(poses: dict[str, tuple[npt.ArrayLike, npt.ArrayLike]]) -> npt.NDArray[np.float64]:
-    """Objects vector (OBJECTS_DIM,) float64 from {name: (xyz, 3x3 rotation)} of the objects present."""
+    """Objects vector of layout OBS_LAYOUT_VERSION from the poses of the objects present.
+
+    Parameters
+    ----------
+    poses : dict of str to (array_like, array_like)
+        name -> (xyz (3,) in m, rotation matrix (3, 3)), station base frame.
+
+    Returns
+    -------
+    numpy.ndarray
+        (OBJECTS_DIM,) float64: per slot xyz, rot6d and present = 1; absent objects' slots are zeros.
+
+    Raises
+    ------
+    KeyError
+        An object without a slot.
+    """
     out = np.zeros(OBJECTS_DIM)
     for name, (pos, mat) in poses.items():
         o = SLOT_DIM * slot_of(name)
@@ -98,14 +141,44 @@ def encode_objects(poses: dict[str, tuple[npt.ArrayLike, npt.ArrayLike]]) -> npt
 
 
 def object_slot(objects: npt.ArrayLike, name: str) -> tuple[npt.NDArray[np.floating[Any]], npt.NDArray[np.floating[Any]], bool]:
-    """(xyz, rot6d, present) of object `name` in an objects vector."""
+    """(xyz, rot6d, present) of object `name` in an objects vector.
+
+    Parameters
+    ----------
+    objects : array_like
+        An objects vector (OBJECTS_DIM,).
+    name : str
+        The object.
+
+    Returns
+    -------
+    xyz : numpy.ndarray
+        (3,), m (a view).
+    rot6d : numpy.ndarray
+        (6,) (a view).
+    present : bool
+        Whether the object is in the scene (presence bit > 0.5).
+    """
     o = SLOT_DIM * slot_of(name)
     v = np.asarray(objects)
     return v[o:o + 3], v[o + 3:o + 9], bool(v[o + SLOT_PRESENT] > 0.5)
 
 
 def rot_mask(dim: int, slices: tuple[slice, ...]) -> npt.NDArray[np.bool_]:
-    """Boolean mask of length `dim` that is True on the given (rotation) slices."""
+    """Boolean mask of length `dim` that is True on the given (rotation) slices.
+
+    Parameters
+    ----------
+    dim : int
+        Vector width (ACTION_DIM, PROPRIO_DIM, ...).
+    slices : tuple of slice
+        The slices to mark (e.g. ACTION_ROT_SLICES).
+
+    Returns
+    -------
+    numpy.ndarray
+        (dim,) bool.
+    """
     m = np.zeros(dim, dtype=bool)
     for s in slices:
         m[s] = True
@@ -115,7 +188,21 @@ def rot_mask(dim: int, slices: tuple[slice, ...]) -> npt.NDArray[np.bool_]:
 def objects_passthrough_mask(dim: int) -> npt.NDArray[np.bool_]:
     """Dims of an objects vector the normaliser leaves untouched: each slot's rot6d and presence bit.
 
-    `dim` must be a whole number of SLOT_DIM slots (ValueError otherwise, e.g. for layout 1)."""
+    Parameters
+    ----------
+    dim : int
+        Width of the objects vector, a whole number of SLOT_DIM slots.
+
+    Returns
+    -------
+    numpy.ndarray
+        (dim,) bool.
+
+    Raises
+    ------
+    ValueError
+        `dim` is not a whole number of slots (e.g. layout 1).
+    """
     if dim % SLOT_DIM:
         raise ValueError(f"an objects vector of {dim} floats is not a whole number of {SLOT_DIM}-float "
                          f"slots: {describe_layout(dim)}, expected {describe_layout(OBJECTS_DIM)}")
@@ -166,7 +253,18 @@ def parse_image_size(text: str, option: str = "--image-size") -> tuple[int, int]
 
 
 def format_image_size(size: tuple[int, int]) -> str:
-    """``(H, W)`` as the command line writes it, ``"WxH"`` (the inverse of `parse_image_size`)."""
+    """``(H, W)`` as the command line writes it, ``"WxH"`` (the inverse of `parse_image_size`).
+
+    Parameters
+    ----------
+    size : tuple of (int, int)
+        (height, width) in pixels.
+
+    Returns
+    -------
+    str
+        ``"WxH"``.
+    """
     h, w = size
     return f"{w}x{h}"
 
@@ -180,7 +278,23 @@ class DegenerateRotationError(ValueError):
 
 
 def matrix_to_rot6d(mat: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    """Encode rotation matrices (..., 3, 3) (or a flat 9-vector) as (..., 6): first two rows, row-major."""
+    """Encode rotation matrices as rot6d: their first two rows, row-major.
+
+    Parameters
+    ----------
+    mat : array_like
+        (..., 3, 3) rotation matrices, or one flat 9-vector.
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., 6) float64.
+
+    Raises
+    ------
+    ValueError
+        Not (..., 3, 3) or (9,).
+    """
     m = np.asarray(mat, dtype=np.float64)
     if m.shape == (9,):
         m = m.reshape(3, 3)
@@ -272,7 +386,21 @@ def _rot6d_to_matrix_one(r: npt.NDArray[np.float64], complete: bool) -> npt.NDAr
 def orthonormalize_rot6d(r6: npt.ArrayLike) -> npt.NDArray[np.floating[Any]]:
     """Project arbitrary rot6d vectors onto valid encodings (decode with complete=True, re-encode).
 
-    Keeps the input's floating dtype; non-finite input raises DegenerateRotationError."""
+    Parameters
+    ----------
+    r6 : array_like
+        (..., 6) vectors, e.g. a network's prediction.
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., 6) encodings of proper rotations, in the input's floating dtype (else float64).
+
+    Raises
+    ------
+    DegenerateRotationError
+        Non-finite input.
+    """
     arr = np.asarray(r6)
     dtype = arr.dtype if np.issubdtype(arr.dtype, np.floating) else np.float64
     return matrix_to_rot6d(rot6d_to_matrix(arr, complete=True)).astype(dtype, copy=False)

@@ -37,13 +37,41 @@ def _canonical(key: dict[str, Any]) -> str:
 
 
 def cache_path(namespace: str, key: dict[str, Any]) -> Path:
-    """Path of the cache file for ``key`` inside ``namespace`` (e.g. ``"lai"``)."""
+    """Path of the cache file for ``key`` inside ``namespace``.
+
+    Parameters
+    ----------
+    namespace : str
+        The calculation's folder (e.g. ``"lai"``).
+    key : dict
+        JSON-able inputs that determine the value (hashed canonically).
+
+    Returns
+    -------
+    Path
+        ``<cache dir>/<namespace>/<first 32 hex digits of SHA-256 of the key>.json``.
+    """
     digest = hashlib.sha256(_canonical(key).encode()).hexdigest()[:32]
     return cache_dir() / namespace / f"{digest}.json"
 
 
 def load(namespace: str, key: dict[str, Any]) -> dict[str, Any] | None:
-    """Return the stored value for ``key``, or None on a miss or an unreadable/corrupt file."""
+    """The stored value for ``key``, or None on a miss or an unreadable/corrupt file.
+
+    A file whose stored key differs from ``key`` (a hash collision or an edit) is a miss.
+
+    Parameters
+    ----------
+    namespace : str
+        The calculation's folder (e.g. ``"lai"``).
+    key : dict
+        JSON-able inputs that determine the value (hashed canonically).
+
+    Returns
+    -------
+    dict or None
+        The value.
+    """
     path = cache_path(namespace, key)
     try:
         with open(path, encoding="utf-8") as fh:
@@ -57,7 +85,22 @@ def load(namespace: str, key: dict[str, Any]) -> dict[str, Any] | None:
 
 
 def store(namespace: str, key: dict[str, Any], value: dict[str, Any]) -> Path | None:
-    """Atomically write ``value`` for ``key``; returns the path, or None if the cache is unwritable."""
+    """Atomically write ``value`` for ``key``.
+
+    Parameters
+    ----------
+    namespace : str
+        The calculation's folder (e.g. ``"lai"``).
+    key : dict
+        JSON-able inputs that determine the value (hashed canonically).
+    value : dict
+        JSON-able result of the calculation.
+
+    Returns
+    -------
+    Path or None
+        The file, or None if the cache is unwritable (the caller goes on without it).
+    """
     path = cache_path(namespace, key)
     text = json.dumps({"key": key, "value": value}, sort_keys=True)
     try:

@@ -15,6 +15,18 @@ from lbmstats.vocabulary import A_BETTER, B_BETTER, UNDECIDED
 
 
 def to_json(comparison: Comparison) -> str:
+    """The comparison as the JSON document of ``--format json`` (docs/json.md).
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+
+    Returns
+    -------
+    str
+        Indented JSON with a final newline (NaN refused).
+    """
     return json.dumps(comparison.to_dict(), indent=2, allow_nan=False) + "\n"
 
 
@@ -25,6 +37,16 @@ def to_frame(comparison: Comparison) -> pd.DataFrame:
     and mode, the family-wise alpha and correction, the largest exact worst-case error of the
     policy's pairs (Lai), the interval kind and prior, what a shared letter means, and whether
     the group's data contradict the independent Lai null.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        n, successes, posterior mean, equal-tailed credible interval, letters and the assumptions.
     """
     a = assumptions(comparison)
     iv = a["intervals"]
@@ -49,8 +71,19 @@ def to_frame(comparison: Comparison) -> pd.DataFrame:
 
 
 def to_csv(comparison: Comparison) -> str:
-    """The flat view as CSV; text cells a spreadsheet would run as a formula are guarded
-    (lbmstats.safecsv: a leading apostrophe), numbers are written as numbers."""
+    """The flat view (`to_frame`) as CSV; text cells a spreadsheet would run as a formula are guarded
+    (lbmstats.safecsv: a leading apostrophe), numbers are written as numbers.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+
+    Returns
+    -------
+    str
+        The CSV text.
+    """
     from lbmstats.safecsv import guard_frame
 
     buf = io.StringIO()
@@ -82,13 +115,38 @@ def _pair_line(p: PairResult) -> str:
 
 
 def to_table_text(comparison: Comparison, width: int | None = None, color: bool = False) -> str:
-    """The human view: a table per group, with intervals, letters and the pairwise verdicts."""
+    """The human view: a table per group, with intervals, letters and the pairwise verdicts.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+    width : int or None
+        Console width in characters (default 110).
+    color : bool
+        Keep terminal colours.
+
+    Returns
+    -------
+    str
+        The rendered text.
+    """
     console = Console(record=True, width=width or 110, file=io.StringIO(), color_system=None if not color else "auto")
     render(comparison, console)
     return console.export_text()
 
 
 def render(comparison: Comparison, console: Console) -> None:
+    """Print the human view: the assumptions, then per group a table of posterior means, credible
+    intervals and letters, and one line per pair with its test's verdict.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+    console : rich.console.Console
+        Where to print (policy names printed literally).
+    """
     level = comparison.settings.get("interval_level", 0.95)
     console.print("What these results assume:", highlight=False, markup=False)
     for line in assumption_lines(comparison):

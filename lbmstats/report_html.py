@@ -74,7 +74,21 @@ def script_json(obj: Any) -> str:
     ``<``, ``>``, ``&``, U+2028 and U+2029 become ``\\u`` escapes.  Outside strings JSON has none
     of these characters, so the replacement only touches string contents, where a ``\\u``
     escape decodes to the same character: ``json.loads(script_json(x)) == json.loads(json.dumps(x))``.
-    NaN and infinities are refused (they are not JSON).
+
+    Parameters
+    ----------
+    obj : Any
+        A JSON-able value.
+
+    Returns
+    -------
+    str
+        The JSON text.
+
+    Raises
+    ------
+    ValueError
+        NaN or infinities (they are not JSON).
     """
     text = json.dumps(obj, allow_nan=False, ensure_ascii=False)
     return "".join(_SCRIPT_ESCAPES.get(ch, ch) for ch in text)
@@ -111,7 +125,18 @@ def _fmt(value: Any) -> str:
 def settings_rows(comparison: Comparison) -> list[tuple[str, str, str]]:
     """(key, description, value) of every setting: alpha, then `comparison.settings` in order.
 
-    Unknown keys (settings added after this module) are listed under their own name."""
+    Unknown keys (settings added after this module) are listed under their own name.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+
+    Returns
+    -------
+    list of (str, str, str)
+        The rows of the report's settings table.
+    """
     items = [("alpha", comparison.alpha), *comparison.settings.items()]
     return [(k, SETTING_LABELS.get(k, k.replace("_", " ")), _fmt(v)) for k, v in items]
 
@@ -140,7 +165,20 @@ def methods_paragraph(comparison: Comparison) -> tuple[str, list[str]]:
     """A "Methods" paragraph a paper can quote, and the references it cites (in citation order).
 
     Built from what the comparison records: its settings, the tests its pairs actually ran,
-    the number of policies, groups and rollouts, and the per-pair level."""
+    the number of policies, groups and rollouts, and the per-pair level.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+
+    Returns
+    -------
+    paragraph : str
+        The text, citations as [1], [2], ...
+    references : list of str
+        The cited references, in citation order.
+    """
     s = comparison.settings
     cites: list[str] = []
 
@@ -230,7 +268,18 @@ def derived_success_note(df: Any) -> str | None:
 
     Importers of task-completion data (e.g. the Dryad files of Figs. 4D-F and 6) define success
     as every milestone reached; a reader should know that such a success rate was derived, not
-    published.  None when the table has no task completion or its success differs anywhere."""
+    published.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame or None
+        The rollout table compared.
+
+    Returns
+    -------
+    str or None
+        The note; None when the table has no task completion or its success differs anywhere.
+    """
     if df is None or "task_completion" not in df.columns or "success" not in df.columns:
         return None
     tc = df["task_completion"]
@@ -255,6 +304,18 @@ def _metrics(comparison: Comparison) -> list[str]:
 
 
 def has_fraction(comparison: Comparison) -> bool:
+    """Whether the comparison is grouped by data fraction (the data-scaling view applies).
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+
+    Returns
+    -------
+    bool
+        True if some result's group has ``data_fraction``.
+    """
     return any(FRACTION in r.group for r in comparison.results)
 
 
@@ -262,7 +323,25 @@ def scaling_chart(comparison: Comparison, metric: str) -> Any:
     """Data-scaling view: x = data fraction, y = the mean with its credible interval, one line
     per policy, one cell per (outer group, task), letters above each interval.
 
-    Letters compare the policies *at one fraction* (each fraction is its own group)."""
+    Letters compare the policies *at one fraction* (each fraction is its own group).
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+    metric : str
+        "success" or "task_completion".
+
+    Returns
+    -------
+    altair.Chart
+        The chart.
+
+    Raises
+    ------
+    ValueError
+        No results of `metric` grouped by data fraction.
+    """
     import altair as alt
     import pandas as pd
 
@@ -314,7 +393,20 @@ def scaling_chart(comparison: Comparison, metric: str) -> Any:
 
 def report_charts(comparison: Comparison, y_range: str = "full") -> list[tuple[str, Any]]:
     """(title, chart) of every figure of the report: per metric, the scaling view where the
-    grouping has a data fraction, else the violins (one figure per outer group)."""
+    grouping has a data fraction, else the violins (one figure per outer group).
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+    y_range : str
+        Violin y axis: "full" ([0, 1]) or "auto" (zoomed to the drawn violins).
+
+    Returns
+    -------
+    list of (str, altair chart)
+        The figures, titled "<metric>: data scaling" or "<metric>: violins".
+    """
     from lbmstats.plots import violin_chart
 
     charts = []
@@ -329,7 +421,29 @@ def report_charts(comparison: Comparison, y_range: str = "full") -> list[tuple[s
 
 def save_figures(comparison: Comparison, stem: str | Path, fmt: str,
                  y_range: str = "full") -> list[Path]:
-    """Write each report figure as STEM-METRIC.FMT (pdf, png or svg, through vl-convert)."""
+    """Write each report figure as STEM-METRIC.FMT through vl-convert, atomically.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+    stem : str or Path
+        Path stem of the files.
+    fmt : str
+        "pdf", "png" or "svg".
+    y_range : str
+        Violin y axis: "full" ([0, 1]) or "auto" (zoomed to the drawn violins).
+
+    Returns
+    -------
+    list of Path
+        The written files.
+
+    Raises
+    ------
+    ValueError
+        An unknown format.
+    """
     import vl_convert as vlc
 
     from lbmstats.atomic import atomic_write_bytes
@@ -467,7 +581,26 @@ def _group_table(r: GroupResult, level: float) -> str:
 def build_report(comparison: Comparison, *, title: str = "lbmstats report",
                  source: str | None = None, notes: Sequence[str] = (),
                  y_range: str = "full") -> str:
-    """The report as one HTML document (str), with everything it needs inlined."""
+    """The report as one self-contained HTML document (charts, scripts and the JSON result inlined).
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+    title : str
+        The document's title.
+    source : str or None
+        The input table's name, shown in the report.
+    notes : sequence of str
+        Notes shown in the report (e.g. `derived_success_note`).
+    y_range : str
+        Violin y axis: "full" ([0, 1]) or "auto" (zoomed to the drawn violins).
+
+    Returns
+    -------
+    str
+        The HTML document.
+    """
     import vl_convert as vlc
 
     from lbmstats import __version__
@@ -521,7 +654,22 @@ at global alpha = {comparison.alpha:g}; 'a' marks the best mean.</p>
 
 
 def write_report(comparison: Comparison, path: str | Path, **kwargs: Any) -> Path:
-    """Write `build_report` to `path` atomically; returns the path."""
+    """Write `build_report` to `path` atomically.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The result of `lbmstats.compare.compare`.
+    path : str or Path
+        The HTML file.
+    **kwargs
+        Keyword arguments of `build_report`.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
     from lbmstats.atomic import atomic_write_bytes
 
     p = Path(path)

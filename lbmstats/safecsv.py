@@ -26,14 +26,37 @@ _NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")
 
 
 def guard_cell(value: object) -> object:
-    """`value`, with a leading apostrophe if it is text a spreadsheet would run as a formula."""
+    """`value`, with a leading apostrophe if it is text a spreadsheet would run as a formula.
+
+    Parameters
+    ----------
+    value : object
+        A cell value.
+
+    Returns
+    -------
+    object
+        The value unchanged, or the guarded string (text starting with a formula character that
+        is not a number).
+    """
     if isinstance(value, str) and value.startswith(FORMULA_STARTS) and not _NUMBER.fullmatch(value):
         return "'" + value
     return value
 
 
 def guard_frame(df: pd.DataFrame) -> pd.DataFrame:
-    """A copy of `df` whose text cells (and text column names) are guarded; other columns untouched."""
+    """A copy of `df` whose text cells (and text column names) are guarded; other columns untouched.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        A table about to be written as CSV.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The guarded copy (column dtypes kept).
+    """
     out = df.copy()
     for name in out.columns:
         col = out[name]

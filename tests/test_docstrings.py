@@ -22,6 +22,7 @@ import importlib
 import inspect
 import re
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -42,6 +43,13 @@ MODULES: tuple[str, ...] = (
     "lbmstats.against",
     "lbmstats.plots",
     "lbmstats.atomic",
+    "lbmstats.action_observation",
+    "lbmstats.calibration_cache",
+    "lbmstats.examples",
+    "lbmstats.report",
+    "lbmstats.report_html",
+    "lbmstats.safecsv",
+    "lbmstats.statuses",
     "lbmstats.io",
     "lbmstats.io._common",
     "lbmstats.io.cli",
@@ -110,7 +118,19 @@ MODULES: tuple[str, ...] = (
     "lbmstats_policy.synthetic",
     "lbmstats_policy.text",
     "lbmstats_policy.train",
-)  # lbmstats._lai_dp is documented too, but its one function is numba-compiled (not a Python function)
+)
+
+# Modules of the three packages with no public function or method to check (each says why).
+NOTHING_TO_CHECK: dict[str, str] = {
+    "lbmstats": "the package: lazy re-exports (module __getattr__)",
+    "lbmstats._lai_dp": "documented too, but its one function is numba-compiled (not a Python function)",
+    "lbmstats.errors": "exception classes only",
+    "lbmstats.vocabulary": "type aliases, constants and the Interval named tuple",
+    "lbmstats.session": "the package: no code",
+    "lbmstats.session.errors": "exception classes only",
+    "lbmstats.session.model": "dataclasses whose public methods are properties",
+    "lbmstats_policy": "the package: no code",
+}
 
 
 # the optional dependencies (pyproject's sim and policy extras) whose absence skips a module's cases
@@ -190,6 +210,19 @@ def test_the_modules_have_public_callables(mod: str) -> None:
     if reason is not None:
         pytest.skip(reason)
     assert list(_public_callables(mod)), f"{mod}: no public function or method found"
+
+
+def test_every_module_is_under_the_rule() -> None:
+    """A new module of lbmstats, lbmstats_sim or lbmstats_policy joins MODULES (or says why not)."""
+    root = Path(__file__).resolve().parents[1]
+    found = set()
+    for package in ("lbmstats", "lbmstats_sim", "lbmstats_policy"):
+        for path in (root / package).rglob("*.py"):
+            parts = path.relative_to(root).with_suffix("").parts
+            found.add(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+    assert found - set(MODULES) - set(NOTHING_TO_CHECK) == set()
+    assert set(MODULES) | set(NOTHING_TO_CHECK) <= found  # no stale entries
+    assert not set(MODULES) & set(NOTHING_TO_CHECK)
 
 
 def test_typer_commands_are_recognised() -> None:

@@ -15,6 +15,17 @@ from pathlib import Path
 
 
 def example_path(name: str = "example_rollouts.parquet") -> Path:
-    """Path of a shipped example file."""
+    """Path of a file shipped in lbmstats/examples.
+
+    Parameters
+    ----------
+    name : str
+        The file's name (default: the example rollout table of `compare --example`).
+
+    Returns
+    -------
+    Path
+        Its path in the installed package.
+    """
     p = resources.files(__name__) / name
     return Path(str(p))
