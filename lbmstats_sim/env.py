@@ -295,7 +295,8 @@ class LbmSimEnv(gym.Env):
         Parameters
         ----------
         action : numpy.ndarray
-            Shape (20,): per arm TCP xyz (m) and rot6d, then the gripper widths (m).
+            Shape (20,): per arm TCP xyz (m, clipped to the workspace) and rot6d, then the gripper
+            widths (m, clipped to [0, GRIPPER_MAX]).
 
         Returns
         -------
@@ -313,7 +314,8 @@ class LbmSimEnv(gym.Env):
         Raises
         ------
         RuntimeError, ValueError
-            step() before reset(), or an action of the wrong shape.
+            step() before reset(); an action of the wrong shape, with NaN or inf, or with a
+            degenerate rot6d (DegenerateRotationError, a ValueError).
         """
         if self.model is None:
             raise RuntimeError("call reset() before step()")
