@@ -1,9 +1,19 @@
-"""Public functions and methods of the statistics core carry numpydoc Parameters/Returns sections.
+"""Public functions and methods carry numpydoc Parameters/Returns sections.
 
 Issue 11: every public function or method (name not starting with ``_``) defined in a module of
-`MODULES` that takes an argument besides self/cls has a ``Parameters`` section, and one whose
-return annotation is not None has a ``Returns`` section. Properties and objects imported from
-elsewhere are not checked here. Extend `MODULES` to bring more modules under the rule.
+`MODULES` that takes an argument besides self/cls has a ``Parameters`` section naming each
+argument, and one whose return annotation is not None has a ``Returns`` section. Properties and
+objects imported from elsewhere are not checked here. Extend `MODULES` to bring more modules under
+the rule.
+
+Typer commands are exempt: their documentation is the ``--help`` text of their options (the
+``help=`` of each typer.Option/Argument), which the CLI tests read; a numpydoc copy of it in the
+function's docstring would only drift (typer also prints the docstring as the command's help, so
+it stays a short summary). A command is recognised by being registered on a typer app of its
+module, or by the module's ``register(app)``.
+
+The modules of lbmstats_sim and lbmstats_policy import mujoco and torch: without them their cases
+skip with the reason, as tests/sim and tests/policy are not collected (tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -12,6 +22,7 @@ import importlib
 import inspect
 import re
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -33,16 +44,130 @@ MODULES: tuple[str, ...] = (
     "lbmstats.against",
     "lbmstats.plots",
     "lbmstats.atomic",
-)  # lbmstats._lai_dp is documented too, but its one function is numba-compiled (not a Python function)
+    "lbmstats.action_observation",
+    "lbmstats.calibration_cache",
+    "lbmstats.examples",
+    "lbmstats.report",
+    "lbmstats.report_html",
+    "lbmstats.safecsv",
+    "lbmstats.statuses",
+    "lbmstats.io",
+    "lbmstats.io._common",
+    "lbmstats.io.cli",
+    "lbmstats.io.dryad",
+    "lbmstats.io.fieldtrial",
+    "lbmstats.io.lbm_eval",
+    "lbmstats.io.lerobot",
+    "lbmstats.io.table",
+    "lbmstats.cli",
+    "lbmstats.entry",
+    "lbmstats.session.cli",
+    "lbmstats.session.display",
+    "lbmstats.session.export",
+    "lbmstats.session.integrity",
+    "lbmstats.session.keyfile",
+    "lbmstats.session.live",
+    "lbmstats.session.parse",
+    "lbmstats.session.plan",
+    "lbmstats.session.power",
+    "lbmstats.session.qa",
+    "lbmstats.session.state",
+    "lbmstats.session.store",
+    # the simulator (needs mujoco and gymnasium)
+    "lbmstats_sim",
+    "lbmstats_sim.backends",
+    "lbmstats_sim.backends.adapters",
+    "lbmstats_sim.backends.aloha",
+    "lbmstats_sim.backends.examples",
+    "lbmstats_sim.backends.gymnasium",
+    "lbmstats_sim.backends.station",
+    "lbmstats_sim.campaign",
+    "lbmstats_sim.chunks",
+    "lbmstats_sim.cli",
+    "lbmstats_sim.conditions",
+    "lbmstats_sim.demos",
+    "lbmstats_sim.env",
+    "lbmstats_sim.executors",
+    "lbmstats_sim.expert",
+    "lbmstats_sim.ik",
+    "lbmstats_sim.menagerie",
+    "lbmstats_sim.objects",
+    "lbmstats_sim.policy",
+    "lbmstats_sim.predicates",
+    "lbmstats_sim.render",
+    "lbmstats_sim.resume",
+    "lbmstats_sim.rollout",
+    "lbmstats_sim.rotations",
+    "lbmstats_sim.scenarios",
+    "lbmstats_sim.station",
+    "lbmstats_sim.table",
+    "lbmstats_sim.tasks",
+    "lbmstats_sim.validation",
+    # the policy (needs torch, safetensors and mujoco)
+    "lbmstats_policy.checkpoint",
+    "lbmstats_policy.cli",
+    "lbmstats_policy.config",
+    "lbmstats_policy.data",
+    "lbmstats_policy.ema",
+    "lbmstats_policy.encoders",
+    "lbmstats_policy.model",
+    "lbmstats_policy.normalizer",
+    "lbmstats_policy.plot",
+    "lbmstats_policy.receding_horizon",
+    "lbmstats_policy.rotations",
+    "lbmstats_policy.schedule",
+    "lbmstats_policy.synthetic",
+    "lbmstats_policy.text",
+    "lbmstats_policy.train",
+)
+
+# Modules of the three packages with no public function or method to check (each says why).
+NOTHING_TO_CHECK: dict[str, str] = {
+    "lbmstats": "the package: lazy re-exports (module __getattr__)",
+    "lbmstats._lai_dp": "documented too, but its one function is numba-compiled (not a Python function)",
+    "lbmstats.errors": "exception classes only",
+    "lbmstats.vocabulary": "type aliases, constants and the Interval named tuple",
+    "lbmstats.session": "the package: no code",
+    "lbmstats.session.errors": "exception classes only",
+    "lbmstats.session.model": "dataclasses whose public methods are properties",
+    "lbmstats_policy": "the package: no code",
+}
+
+
+# the optional dependencies (pyproject's sim and policy extras) whose absence skips a module's cases
+OPTIONAL = ("mujoco", "gymnasium", "torch", "safetensors")
+
+
+def _typer_commands(module: Any) -> set[Any]:
+    """The callbacks of the typer commands and callbacks registered by the module."""
+    import typer
+
+    apps = [obj for obj in vars(module).values() if isinstance(obj, typer.Typer)]
+    register = vars(module).get("register")
+    if inspect.isfunction(register) and register.__module__ == module.__name__:
+        app = typer.Typer()
+        register(app)
+        apps.append(app)
+    found: set[Any] = set()
+    while apps:
+        app = apps.pop()
+        found.update(c.callback for c in app.registered_commands)
+        if app.registered_callback is not None:
+            found.add(app.registered_callback.callback)
+        apps.extend(g.typer_instance for g in app.registered_groups if g.typer_instance is not None)
+    return found
 
 
 def _public_callables(module_name: str) -> Iterator[tuple[str, Callable[..., Any]]]:
     """(qualified name, function) for each public function and method defined in the module."""
     module = importlib.import_module(module_name)
+    commands = _typer_commands(module)
     for name, obj in vars(module).items():
         if name.startswith("_") or getattr(obj, "__module__", None) != module_name:
             continue
         if inspect.isfunction(obj):
+            if obj in commands:
+                continue  # a typer command: documented by its options' help (module docstring)
             yield f"{module_name}.{name}", obj
         elif inspect.isclass(obj):
             for attr, member in vars(obj).items():
@@ -54,17 +179,59 @@ def _public_callables(module_name: str) -> Iterator[tuple[str, Callable[..., Any
                     yield f"{module_name}.{name}.{attr}", member
 
 
+def _missing_optional(module_name: str) -> str | None:
+    """The reason to skip the module's cases (an optional dependency it imports is missing), or None."""
+    try:
+        importlib.import_module(module_name)
+    except ModuleNotFoundError as e:
+        if e.name is not None and e.name.split(".")[0] in OPTIONAL:
+            return f"{module_name} needs {e.name}, not installed"
+        raise
+    return None
+
+
 def _cases() -> list[Any]:
-    return [pytest.param(fn, id=qual) for mod in MODULES for qual, fn in _public_callables(mod)]
+    cases = []
+    for mod in MODULES:
+        reason = _missing_optional(mod)
+        if reason is not None:
+            cases.append(pytest.param(None, id=mod, marks=pytest.mark.skip(reason=reason)))
+        else:
+            cases.extend(pytest.param(fn, id=qual) for qual, fn in _public_callables(mod))
+    return cases
 
 
 def _has_section(doc: str, title: str) -> bool:
     return re.search(rf"^\s*{title}\n\s*-{{{len(title)}}}\s*$", doc, re.MULTILINE) is not None
 
 
-def test_the_modules_have_public_callables() -> None:
-    for mod in MODULES:
-        assert list(_public_callables(mod)), f"{mod}: no public function or method found"
+@pytest.mark.parametrize("mod", MODULES)
+def test_the_modules_have_public_callables(mod: str) -> None:
+    reason = _missing_optional(mod)
+    if reason is not None:
+        pytest.skip(reason)
+    assert list(_public_callables(mod)), f"{mod}: no public function or method found"
+
+
+def test_every_module_is_under_the_rule() -> None:
+    """A new module of lbmstats, lbmstats_sim or lbmstats_policy joins MODULES (or says why not)."""
+    root = Path(__file__).resolve().parents[1]
+    found = set()
+    for package in ("lbmstats", "lbmstats_sim", "lbmstats_policy"):
+        for path in (root / package).rglob("*.py"):
+            parts = path.relative_to(root).with_suffix("").parts
+            found.add(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+    assert found - set(MODULES) - set(NOTHING_TO_CHECK) == set()
+    assert set(MODULES) | set(NOTHING_TO_CHECK) <= found  # no stale entries
+    assert not set(MODULES) & set(NOTHING_TO_CHECK)
+
+
+def test_typer_commands_are_recognised() -> None:
+    import lbmstats.io.cli as io_cli
+
+    commands = _typer_commands(io_cli)
+    assert io_cli.dryad in commands and io_cli.table in commands
+    assert io_cli.register not in commands and io_cli._run not in commands
 
 
 @pytest.mark.parametrize("fn", _cases())
