@@ -175,6 +175,7 @@ class LbmSimEnv(gym.Env):
                           for side in ARMS}
         self._tcp = {side: self.model.site(f"{side}_tcp").id for side in ARMS}
         self._milestones = self.task.milestones()
+        self._milestone_names = self.task.milestone_names
         self._success = self.task.success()
 
     def _compile(self, objects, pert: Perturbation) -> None:
@@ -284,10 +285,11 @@ class LbmSimEnv(gym.Env):
         reached = [s >= 0 for s in self.milestone_steps]
         return {
             "success": success,
-            "milestones": dict(zip(self.task.milestone_names, reached)),
+            "milestones": dict(zip(self._milestone_names, reached)),
             "milestones_now": now,
             "milestone_steps": list(self.milestone_steps),
-            "task_completion": float(np.mean(reached)),
+            # = float(np.mean(reached)) (a count over n), without the array round trip
+            "task_completion": sum(reached) / len(reached) if reached else float("nan"),
             "sim_time": float(self.data.time),
             "step": self.steps,
             "mj_warnings": self.n_warnings,

@@ -7,6 +7,8 @@ home posture. The result is sent to the joint position servos.
 """
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -44,15 +46,18 @@ class ArmIK:
 
     def solve(self, scratch: mujoco.MjData, q_cmd: np.ndarray, p_des: np.ndarray, r_des: np.ndarray) -> np.ndarray:
         """New commanded joints moving the TCP towards (p_des, r_des), rate-limited, within joint limits."""
+        # The arithmetic is that of the plain numpy formulation (np.linalg.norm, np.vstack, np.clip),
+        # written with less per-call overhead (the sim calls this twice per control step); the results
+        # are the same bit for bit (tests/sim/test_ik.py pins them).
         q = q_cmd.copy()
         p0, r0 = self.fk(scratch, q)
         dp = p_des - p0
-        n = np.linalg.norm(dp)
+        n = math.sqrt(dp.dot(dp))  # = np.linalg.norm(dp)
         if n > MAX_STEP_POS:
             dp *= MAX_STEP_POS / n
         p_goal = p0 + dp
         w = rotation_error(r_des, r0)
-        a = np.linalg.norm(w)
+        a = math.sqrt(w.dot(w))
         if a > MAX_STEP_ROT:
             # intermediate orientation: rotate r0 by the clipped rotation vector
             axis = w / a
@@ -61,18 +66,20 @@ class ArmIK:
             r_goal = (np.eye(3) + np.sin(ang) * k + (1 - np.cos(ang)) * k @ k) @ r0
         else:
             r_goal = r_des
+        jac = np.empty((6, 7))
+        err = np.empty(6)
         for it in range(ITERATIONS):
             if it > 0:
                 p0, r0 = self.fk(scratch, q)
-            else:
-                scratch.qpos[self.qadr] = q
-                mujoco.mj_kinematics(self.model, scratch)
+            # (at it == 0 the scratch data already holds the kinematics of q, from fk above)
             mujoco.mj_comPos(self.model, scratch)
             mujoco.mj_jacSite(self.model, scratch, self._jp, self._jr, self.site)
-            jac = np.vstack([self._jp[:, self.dadr], ROT_WEIGHT * self._jr[:, self.dadr]])
-            err = np.concatenate([p_goal - p0, ROT_WEIGHT * rotation_error(r_goal, r0)])
+            jac[:3] = self._jp[:, self.dadr]
+            np.multiply(ROT_WEIGHT, self._jr[:, self.dadr], out=jac[3:])
+            np.subtract(p_goal, p0, out=err[:3])
+            np.multiply(ROT_WEIGHT, rotation_error(r_goal, r0), out=err[3:])
             # damped pseudo-inverse J^T (J J^T + lambda^2 I)^-1, also used for the null-space projector
             j_pinv = jac.T @ np.linalg.inv(jac @ jac.T + DAMPING ** 2 * _EYE6)
             dq = j_pinv @ err + (_EYE7 - j_pinv @ jac) @ (NULLSPACE_GAIN * (HOME_Q - q))
-            q = np.clip(q + dq, self.lo, self.hi)
+            q = np.minimum(np.maximum(q + dq, self.lo), self.hi)  # = np.clip(q + dq, lo, hi)
         return q

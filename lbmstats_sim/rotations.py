@@ -40,9 +40,12 @@ def quat_to_mat(quat: np.ndarray) -> np.ndarray:
 def rotation_error(r_des: np.ndarray, r_cur: np.ndarray) -> np.ndarray:
     """World-frame rotation vector w with exp([w]) @ r_cur = r_des (angle <= pi)."""
     r_err = r_des @ r_cur.T
-    cos = np.clip((np.trace(r_err) - 1.0) / 2.0, -1.0, 1.0)
+    # = np.clip((np.trace(r_err) - 1.0) / 2.0, -1.0, 1.0), with less overhead (called 3 times per arm
+    # and control step by the IK); the same values bit for bit
+    cos = min(max((r_err.trace() - 1.0) / 2.0, -1.0), 1.0)
     angle = np.arccos(cos)
-    v = np.array([r_err[2, 1] - r_err[1, 2], r_err[0, 2] - r_err[2, 0], r_err[1, 0] - r_err[0, 1]])
+    e = r_err.ravel().tolist()
+    v = np.array([e[7] - e[5], e[2] - e[6], e[3] - e[1]])
     if angle < 1e-6:
         return 0.5 * v
     s = np.sin(angle)
