@@ -241,11 +241,13 @@ class LbmSimEnv(gym.Env):
             raise ValueError("action contains NaN or inf")
         m, d = self.model, self.data
         q_prev = {side: self.q_cmd[side].copy() for side in ARMS}
+        widths = a[GRIPPERS].tolist()
         for i, (side, pos, rot) in enumerate(zip(ARMS, (LEFT_POS, RIGHT_POS), (LEFT_ROT, RIGHT_ROT))):
-            p_des = np.clip(a[pos], WORKSPACE_LO, WORKSPACE_HI)
+            # clipping as np.clip does (a is finite), with less overhead: this runs every control step
+            p_des = np.minimum(np.maximum(a[pos], WORKSPACE_LO), WORKSPACE_HI)
             r_des = rot6d_to_matrix(a[rot])
             self.q_cmd[side] = self.iks[side].solve(self._scratch, self.q_cmd[side], p_des, r_des)
-            d.ctrl[self._finger_act[side]] = np.clip(a[GRIPPERS][i], 0.0, GRIPPER_MAX) / 2
+            d.ctrl[self._finger_act[side]] = min(max(widths[i], 0.0), GRIPPER_MAX) / 2
         # joint targets ramp linearly over the control period (no 10 Hz jerks in the servos)
         per = SUBSTEPS // INTERP_SEGMENTS
         for k in range(1, INTERP_SEGMENTS + 1):
