@@ -21,6 +21,11 @@ class EMA:
             p.requires_grad_(False)
         self.max_decay = max_decay
         self.step = 0
+        # the (averaged, source) tensor pairs, listed once per source model: walking the module tree
+        # for parameters() at every step cost more than the averaging of a small policy
+        self._source: nn.Module | None = None
+        self._pairs: list[tuple[torch.Tensor, torch.Tensor]] = []
+        self._buffer_pairs: list[tuple[torch.Tensor, torch.Tensor]] = []
 
     def decay(self) -> float:
         return min(self.max_decay, (1 + self.step) / (10 + self.step))
@@ -28,8 +33,12 @@ class EMA:
     @torch.no_grad()
     def update(self, model: nn.Module) -> None:
         d = self.decay()
-        for pe, p in zip(self.model.parameters(), model.parameters()):
+        if model is not self._source:
+            self._pairs = list(zip(self.model.parameters(), model.parameters()))
+            self._buffer_pairs = list(zip(self.model.buffers(), model.buffers()))
+            self._source = model
+        for pe, p in self._pairs:
             pe.mul_(d).add_(p.detach(), alpha=1 - d)
-        for be, b in zip(self.model.buffers(), model.buffers()):
+        for be, b in self._buffer_pairs:
             be.copy_(b)
         self.step += 1

@@ -194,6 +194,7 @@ def train(
         start, elapsed0 = _load_state(Path(state_path), fingerprint, model, ema, opt, sampler, gen, losses)
     t0 = time.perf_counter() - elapsed0
     model.train()
+    params = list(model.parameters())  # listed once (the module walk is not free at every step)
     for step in range(start, tcfg.steps):
         for g in opt.param_groups:
             g["lr"] = lr_at(step, tcfg)
@@ -206,7 +207,7 @@ def train(
         loss = (per * w_snr[k]).mean() if w_snr is not None else per.mean()
         opt.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), tcfg.grad_clip)
+        torch.nn.utils.clip_grad_norm_(params, tcfg.grad_clip)
         opt.step()
         ema.update(model)
         losses.append(float(loss.item()))
