@@ -22,17 +22,21 @@ def pytest_report_header(config):
 # Under pytest-xdist (scripts/test.sh runs 2 processes) a long test that starts last is a long tail:
 # the heaviest tests run first, then the other slow ones, then the quick set, each in collection
 # order. The list holds node-id prefixes, heaviest first, with the CPU seconds that
-# `benchmarks/bench_suite.py --all --workers 0 -- tests/sim tests/policy -m slow` measured (2026-12-16;
-# "2 procs": the test runs a process pool of 2 itself); a test missing from it only starts later.
+# `benchmarks/bench_suite.py --all --workers 0 -- <the test>` measured (one process; "2 procs": the
+# test runs a process pool of 2 itself, whose CPU is counted). Dates: 2026-12-16 before 23:00 UTC
+# ("a"), and 23:00-23:45 UTC at a load average of 9-13 on 2 cores ("b"); a test missing from the
+# list only starts later.
 HEAVIEST_FIRST = (
-    "tests/policy/test_learning_sim.py::test_state_policy_learns_sim_task",  # 361 s, one thread
-    "tests/sim/test_expert_slow.py",  # 185 s, 2 procs
-    "tests/sim/test_ci_campaign.py",  # 184 s, 2 procs (one xdist group: the campaign runs once)
-    "tests/policy/test_miniature.py",  # 142 s before the script's redesign (more steps since), CLI processes
-    "tests/test_tc_coverage.py::test_default_interval_covers_on_the_issue_grid",  # 112 s wall, loaded
-    "tests/test_lai.py::test_large_calibration_equals_reference_implementation",  # 8 x 16-39 s wall, loaded
-    "tests/policy/test_learning_sim.py::test_image_policy_trains_and_runs_end_to_end",  # 36 s
-    "tests/test_notebook.py",
+    "tests/policy/test_learning_sim.py::test_state_policy_learns_sim_task",  # 361 s (a), one thread
+    "tests/sim/test_expert_slow.py",  # 159 s (b; 168 s before the sim's IK speed-up, same hour), 2 procs
+    "tests/sim/test_ci_campaign.py",  # 157 s (b; 167 s before, same hour), 2 procs (one xdist group: the campaign runs once)
+    "tests/policy/test_miniature.py",  # 142 s (a) before the script's redesign (more steps since), CLI processes
+    "tests/policy/test_learning_sim.py::test_image_policy_trains_and_runs_end_to_end",  # 36 s (a)
+    # waits on CLI processes it kills: 31 s CPU but 67 s wall (b), so it starts early
+    "tests/session/test_session_live.py::test_kill_9_at_random_points_loses_no_acknowledged_entry",
+    "tests/test_tc_coverage.py::test_default_interval_covers_on_the_issue_grid",  # 27 s (b)
+    "tests/test_lai.py::test_large_calibration_equals_reference_implementation",  # 8 tests, 4-9 s each, 46 s (b)
+    "tests/test_notebook.py",  # 15 s (b)
 )
 
 
