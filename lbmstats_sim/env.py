@@ -212,6 +212,7 @@ class LbmSimEnv(gym.Env):
                           for side in ARMS}
         self._tcp = {side: self.model.site(f"{side}_tcp").id for side in ARMS}
         self._milestones = self.task.milestones()
+        self._milestone_names = self.task.milestone_names
         self._success = self.task.success()
 
     def _compile(self, objects, pert: Perturbation) -> None:
@@ -326,11 +327,13 @@ class LbmSimEnv(gym.Env):
             raise ValueError("action contains NaN or inf")
         m, d = self.model, self.data
         q_prev = {side: self.q_cmd[side].copy() for side in ARMS}
+        widths = a[GRIPPERS].tolist()
         for i, (side, pos, rot) in enumerate(zip(ARMS, (LEFT_POS, RIGHT_POS), (LEFT_ROT, RIGHT_ROT))):
-            p_des = np.clip(a[pos], WORKSPACE_LO, WORKSPACE_HI)
+            # clipping as np.clip does (a is finite), with less overhead: this runs every control step
+            p_des = np.minimum(np.maximum(a[pos], WORKSPACE_LO), WORKSPACE_HI)
             r_des = rot6d_to_matrix(a[rot])
             self.q_cmd[side] = self.iks[side].solve(self._scratch, self.q_cmd[side], p_des, r_des)
-            d.ctrl[self._finger_act[side]] = np.clip(a[GRIPPERS][i], 0.0, GRIPPER_MAX) / 2
+            d.ctrl[self._finger_act[side]] = min(max(widths[i], 0.0), GRIPPER_MAX) / 2
         # joint targets ramp linearly over the control period (no 10 Hz jerks in the servos)
         per = SUBSTEPS // INTERP_SEGMENTS
         for k in range(1, INTERP_SEGMENTS + 1):
@@ -370,10 +373,11 @@ class LbmSimEnv(gym.Env):
         reached = [s >= 0 for s in self.milestone_steps]
         return {
             "success": success,
-            "milestones": dict(zip(self.task.milestone_names, reached)),
+            "milestones": dict(zip(self._milestone_names, reached)),
             "milestones_now": now,
             "milestone_steps": list(self.milestone_steps),
-            "task_completion": float(np.mean(reached)),
+            # = float(np.mean(reached)) (a count over n), without the array round trip
+            "task_completion": sum(reached) / len(reached) if reached else float("nan"),
             "sim_time": float(self.data.time),
             "step": self.steps,
             "mj_warnings": self.n_warnings,
