@@ -77,22 +77,27 @@ done
 episodes() { echo $(( ($1 * TARGET_DEMOS + 99) / 100 )); }  # demos of a fraction, rounded up
 
 # 2. pretraining, and (it does not need the LBM) the single-task trainings, side by side
-single_jobs() {
+single_jobs() {  # single_jobs SLOTS: the single-task trainings, SLOTS at a time
+    local pids=()
     for target in ${TARGETS//,/ }; do
         for pct in ${FRACTIONS//,/ }; do
             train "$OUT/$target/single_task_$pct.safetensors" --data "$OUT/demos_${target}_$TARGET_DEMOS.parquet" \
-                --episodes "$(episodes "$pct")" --steps "$FT_STEPS" --normalizer "$NORMALIZER"
+                --episodes "$(episodes "$pct")" --steps "$FT_STEPS" --normalizer "$NORMALIZER" &
+            pids+=($!)
+            if [ "${#pids[@]}" -ge "$1" ]; then wait "${pids[0]}"; pids=("${pids[@]:1}"); fi
         done
     done
+    for p in "${pids[@]}"; do wait "$p"; done
 }
 for target in ${TARGETS//,/ }; do mkdir -p "$OUT/$target"; done
-if [ "$ONLY" = single ]; then single_jobs; exit 0; fi
+if [ "$ONLY" = single ]; then single_jobs "$JOBS"; exit 0; fi
 step "pretrain on $PRETRAIN_TASKS ($PRE_STEPS steps), and the single-task policies ($FT_STEPS steps each)"
+lbm_busy=0; [ -e "$OUT/lbm.safetensors" ] || lbm_busy=1  # a pretraining in progress holds one of the JOBS
 train "$OUT/lbm.safetensors" "${pre_data[@]}" --steps "$PRE_STEPS" --normalizer "$NORMALIZER" &
 pre_pid=$!
-if [ "$JOBS" -gt 1 ]; then single_jobs; fi
+if [ "$JOBS" -gt "$lbm_busy" ]; then single_jobs $((JOBS - lbm_busy)); fi
 wait "$pre_pid"
-if [ "$JOBS" -le 1 ]; then single_jobs; fi
+if [ "$JOBS" -le "$lbm_busy" ]; then single_jobs "$JOBS"; fi
 
 # 3. finetuning, JOBS at a time
 step "finetune on each target and fraction ($FT_STEPS steps each)"
