@@ -155,6 +155,12 @@ def main(out_dir: str) -> None:
         marks = pass_mark(json.loads((out / "compare_by_fraction.json").read_text()),
                           json.loads((out / "compare_all.json").read_text()),
                           sorted(s["task"].unique()), sorted(s["condition"].unique()))
+        across = json.loads((out / "compare_all.json").read_text())["results"]
+        for e in eff:  # a ratio from posterior means: say whether the test behind it decided anything
+            pct = e["smallest_finetuned_percent_matching"]
+            e["lai_finetuned_vs_single_task_100"] = (
+                _decision(across, "success", str(e["task"]), str(e["condition"]), f"finetuned_{pct}",
+                          "single_task_100") if pct else None)
     atomic_write_bytes(figs / "summary.json", json.dumps({"per_policy": s.to_dict("records"),
                                                            "data_efficiency": eff, "pass_mark": marks},
                                                           indent=1).encode())
@@ -163,13 +169,17 @@ def main(out_dir: str) -> None:
     for r in s.sort_values(["task", "condition", "kind", "percent"]).itertuples():
         lines.append(f"| {r.task} | {r.condition} | {r.policy} | {r.successes}/{r.n} | {r.success_mean:.3f} "
                      f"[{r.success_low:.3f}, {r.success_high:.3f}] | {r.tc_mean:.3f} [{r.tc_low:.3f}, {r.tc_high:.3f}] |")
-    lines += ["", "| task | condition | single-task 100 % success | smallest finetuned % matching it | ratio |",
-              "|---|---|---|---|---|"]
+    lines += ["", "Data-efficiency ratio (posterior means; the last column is Lai's paired test of the two "
+              "policies it compares, in the 8-policy family: 'undecided' means the ratio has no "
+              "significant difference behind it)", "",
+              "| task | condition | single-task 100 % success | smallest finetuned % matching it | ratio "
+              "| finetuned there vs single-task 100 % |", "|---|---|---|---|---|---|"]
     for e in eff:
         ratio = (f"{e['data_efficiency_ratio']:.1f}x" if e["data_efficiency_ratio"]
                  else (e["note"] or "not reached"))
         lines.append(f"| {e['task']} | {e['condition']} | {e['single_task_100_success']:.3f} | "
-                     f"{e['smallest_finetuned_percent_matching'] or '-'} | {ratio} |")
+                     f"{e['smallest_finetuned_percent_matching'] or '-'} | {ratio} | "
+                     f"{e.get('lai_finetuned_vs_single_task_100') or '-'} |")
     if marks is not None:
         lines += ["", "Pass mark (issue 13; success, Lai's paired test with Bonferroni; see pass_mark in "
                   "scripts/miniature_figures.py): A = finetuned better than single-task at 10 % and 25 %; "
