@@ -15,11 +15,12 @@ the session is planned with enough bundles for every run. The commands run as
 `python -m lbmstats.cli ...` with the interpreter running this script (the console script
 `lbmstats` does the same import, `lbmstats.cli:main`).
 
-A second table prices the libraries these commands still import, each alone in a fresh
-`python -c "import ..."` (same runs, interleaved with the bare interpreter): numpy (the session
-state), typer, typer's parameter conversion through pydantic (typer >= 0.29 converts every
-non-flag parameter with a pydantic TypeAdapter), rich (the tables), and scipy.special, which the
-status table no longer imports (lbmstats/exact_tails.py) but --format json still does.
+A second table prices the libraries these commands import or used to, each alone in a fresh
+`python -c "import ..."` (same runs, interleaved with the bare interpreter): numpy (which `status`
+and `record` no longer import; --format json and holm / shaffer sessions still do), typer, typer's
+parameter conversion through pydantic (typer >= 0.29 converts every non-flag parameter with a
+pydantic TypeAdapter), rich (the tables), and scipy.special, which the status table no longer
+imports (lbmstats/exact_tails.py) but --format json still does.
 
 Run: .venv/bin/python benchmarks/bench_startup.py [--runs 15] [--no-libraries]
 """

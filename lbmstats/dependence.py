@@ -38,11 +38,16 @@ holds under any dependence within a pair.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
-import numpy as np
-import numpy.typing as npt
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+# numpy is imported only by `holm_adjust`'s array result and the scipy p-values: the session's
+# status table runs this check on every call without importing numpy (its start-up)
 
 LEVEL = 0.05  # family-wise level of the diagnostic within one group (Holm over its 2m tests)
 REMEDY = "--null discordant"
@@ -177,37 +182,49 @@ def pair_dependences(pairs: Sequence[tuple[Any, Any]], exact: bool = False) -> l
     """
     if not pairs:
         return []
-    t = np.zeros((len(pairs), 4), dtype=np.int64)
-    for i, (xa, xb) in enumerate(pairs):
-        a, b = np.asarray(xa, dtype=bool), np.asarray(xb, dtype=bool)
-        if a.shape != b.shape or a.ndim != 1:
-            raise ValueError("xa and xb must be 1-d arrays of equal length")
-        n11_, sa_, sb_ = np.count_nonzero(a & b), np.count_nonzero(a), np.count_nonzero(b)
-        t[i] = [n11_, sa_ - n11_, sb_ - n11_, len(a) - sa_ - sb_ + n11_]
-    n11, n10, n01, n00 = t.T
-    n = t.sum(axis=1)
-    sa, sb = n11 + n10, n11 + n01  # successes of A (row 1 total), of B (column 1 total)
-    d = n10 + n01
-    with np.errstate(invalid="ignore", divide="ignore"):
-        expected = np.where(n > 0, (sa * (n - sb) + sb * (n - sa)) / np.maximum(n, 1), 0.0)
+    tables = [_table(xa, xb) for xa, xb in pairs]
     if exact:
         from lbmstats.exact_tails import binom_sf_half, hypergeom_cdf
-
-        p_half = np.array([binom_sf_half(int(di), int(ni)) if ni > 0 else 1.0 for di, ni in zip(d, n)])
     else:
         from scipy import special
 
-        # binomtest(d, n, 1/2, "greater"): P(Bin(n, 1/2) >= d) = bdtrc(d - 1, n, 1/2) (1 at d = 0)
-        p_half = np.where(n > 0, special.bdtrc(d - 1, np.maximum(n, 1), 0.5), 1.0)
         hypergeom_cdf = _hypergeom_cdf
     out = []
-    for i in range(len(pairs)):
-        ni = int(n[i])
-        # Fisher one-sided "less": P(X <= n11), X ~ hypergeom(total n, row total sa, column total sb)
-        p_neg = hypergeom_cdf(int(n11[i]), ni, int(sa[i]), int(sb[i])) if ni > 0 else 1.0
-        out.append(PairDependence(ni, int(n11[i]), int(n10[i]), int(n01[i]), int(n00[i]), float(expected[i]),
-                                  min(1.0, p_neg), min(1.0, float(p_half[i]))))
+    for n11, n10, n01, n00 in tables:
+        n = n11 + n10 + n01 + n00
+        sa, sb = n11 + n10, n11 + n01  # successes of A (row 1 total), of B (column 1 total)
+        d = n10 + n01
+        expected = (sa * (n - sb) + sb * (n - sa)) / n if n > 0 else 0.0
+        if n == 0:
+            p_half = p_neg = 1.0
+        else:
+            # binomtest(d, n, 1/2, "greater"): P(Bin(n, 1/2) >= d) = bdtrc(d - 1, n, 1/2) (1 at d = 0)
+            p_half = binom_sf_half(d, n) if exact else float(special.bdtrc(d - 1, n, 0.5))
+            # Fisher one-sided "less": P(X <= n11), X ~ hypergeom(total n, row total sa, column total sb)
+            p_neg = hypergeom_cdf(n11, n, sa, sb)
+        out.append(PairDependence(n, n11, n10, n01, n00, float(expected), min(1.0, p_neg), min(1.0, p_half)))
     return out
+
+
+def _outcomes(x: Any) -> list[bool]:
+    """One pair side's outcomes as a list of bools (as ``np.asarray(x, dtype=bool)`` would read them)."""
+    vals = x.tolist() if hasattr(x, "tolist") else x
+    if isinstance(vals, (str, bytes)) or not hasattr(vals, "__iter__"):
+        raise ValueError("xa and xb must be 1-d arrays of equal length")
+    vals = list(vals)
+    if any(isinstance(v, (list, tuple)) for v in vals):  # a nested (2-d) input
+        raise ValueError("xa and xb must be 1-d arrays of equal length")
+    return [bool(v) for v in vals]
+
+
+def _table(xa: Any, xb: Any) -> tuple[int, int, int, int]:
+    """(n11, n10, n01, n00): pairs with (A, B) = (success, success), (success, failure), ..."""
+    a, b = _outcomes(xa), _outcomes(xb)
+    if len(a) != len(b):
+        raise ValueError("xa and xb must be 1-d arrays of equal length")
+    n11 = sum(u and v for u, v in zip(a, b))
+    sa, sb = sum(a), sum(b)
+    return n11, sa - n11, sb - n11, len(a) - sa - sb + n11
 
 
 def _hypergeom_cdf(k: int, n: int, sa: int, sb: int) -> float:
@@ -216,6 +233,7 @@ def _hypergeom_cdf(k: int, n: int, sa: int, sb: int) -> float:
     The pmf C(sa, x) C(n - sa, sb - x) / C(n, sb) over the support max(0, sa + sb - n) .. min(sa, sb),
     from log-gamma and scaled by its largest term; the lower tail over the whole sum (so k at the top
     of the support gives exactly 1)."""
+    import numpy as np
     from scipy import special
 
     lo, hi = max(0, sa + sb - n), min(sa, sb)
@@ -263,11 +281,11 @@ def group_dependence(checks: dict[tuple[str, str], PairDependence], level: float
     raw = [p for k in keys for p in (checks[k].p_negative, checks[k].p_above_half)]
     if not raw:
         return GroupDependence(level, {}, (), {})
-    p_adj = holm_adjust(raw)
-    reject = p_adj <= level
+    p_adj = _holm(raw)
+    reject = [p <= level for p in p_adj]
     adjusted, flags = {}, []
     for i, (a, b) in enumerate(keys):
-        adjusted[(a, b)] = (float(p_adj[2 * i]), float(p_adj[2 * i + 1]))
+        adjusted[(a, b)] = (p_adj[2 * i], p_adj[2 * i + 1])
         if reject[2 * i]:
             flags.append((a, b, "negative dependence"))
         if reject[2 * i + 1] and (a, b) not in decided:
@@ -292,13 +310,23 @@ def holm_adjust(p: Sequence[float] | npt.NDArray[np.float64]) -> npt.NDArray[np.
         Adjusted p-values in the input order: rejecting every hypothesis whose adjusted p is
         <= alpha controls the family-wise error rate at alpha under any dependence. Capped at 1.
     """
-    pv = np.asarray(p, dtype=np.float64)
-    order = np.argsort(pv, kind="stable")
-    steps = np.sort(pv) * (len(pv) - np.arange(len(pv)))
-    adj = np.empty_like(pv)
-    adj[order] = np.minimum(1.0, np.maximum.accumulate(steps))
+    import numpy as np
+
+    return np.asarray(_holm([float(v) for v in np.asarray(p, dtype=np.float64)]), dtype=np.float64)
+
+
+def _holm(p: list[float]) -> list[float]:
+    """Holm's adjusted p-values in pure Python: sorted p (stable) times (L - rank), running max, cap 1."""
+    order = sorted(range(len(p)), key=lambda i: (math.isnan(p[i]), p[i]))  # NaN last, as numpy sorts
+    adj = [0.0] * len(p)
+    running = -math.inf
+    for rank, i in enumerate(order):
+        step = p[i] * (len(p) - rank)
+        if not math.isnan(running) and not step <= running:  # a NaN propagates, as in maximum.accumulate
+            running = step
+        adj[i] = 1.0 if running > 1.0 else running
     return adj
 
 
 def _f(x: float) -> float | None:
-    return None if np.isnan(x) else float(x)
+    return None if math.isnan(x) else float(x)

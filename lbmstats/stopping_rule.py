@@ -1,31 +1,35 @@
-"""Lai's stopping rule on one path of paired outcomes: its one implementation (numpy only).
+"""Lai's stopping rule on one path of paired outcomes: its one implementation (pure Python).
 
 `lbmstats.lai.LaiTest.run` and the live session's pair test (`lbmstats.session.state`) both call
 `first_crossing`; `lbmstats.sequential_family.batch_crossings` is the same rule vectorised over
-many simulated paths (tests check that they agree). Kept free of scipy so that the session CLI
-starts fast.
+many simulated paths (tests check that they agree). Free of numpy and scipy, so that the session
+CLI (`lbmstats status`, `record`) starts without importing either; numpy arrays are accepted.
 """
 
 from __future__ import annotations
 
-import numpy as np
-import numpy.typing as npt
+from collections.abc import Sequence
+from typing import Any
 
 from lbmstats.vocabulary import A_BETTER, B_BETTER, UNDECIDED, Decision
 
 
-def first_crossing(a: npt.NDArray[np.bool_], b: npt.NDArray[np.bool_],
-                   boundary: npt.ArrayLike) -> tuple[int | None, Decision, int, int]:
+def _as_list(x: Any) -> list[Any]:
+    """A plain list of `x`'s items (numpy arrays through ``tolist``, which is far faster than iterating)."""
+    return x.tolist() if hasattr(x, "tolist") else list(x)
+
+
+def first_crossing(a: Sequence[bool] | Any, b: Sequence[bool] | Any,
+                   boundary: Sequence[int] | Any) -> tuple[int | None, Decision, int, int]:
     """Lai's stopping rule on one path of paired outcomes: the one implementation.
 
     Pair i is discordant when a[i] != b[i]; after the n-th discordant pair, with w wins for one
     side, the test stops for that side when boundary[n-1] > 0 and w >= boundary[n-1]. Concordant
-    pairs use budget but cannot stop the test. Vectorised: cumulative sums against the boundary,
-    O(len) numpy work.
+    pairs use budget but cannot stop the test. One pass over the path, O(len).
 
     Parameters
     ----------
-    a, b : numpy.ndarray of bool
+    a, b : sequence of bool (or numpy.ndarray of bool)
         Paired outcomes (success = True) of policies A and B, of equal length >= 1; pair i is
         the i-th rollout of each.
     boundary : array_like of int
@@ -44,12 +48,19 @@ def first_crossing(a: npt.NDArray[np.bool_], b: npt.NDArray[np.bool_],
     wins_a : int
         A's discordant wins (a True, b False) up to that same pair.
     """
-    disc = a != b
-    n_d = np.cumsum(disc)
-    w_a = np.cumsum(disc & a)
-    k = np.concatenate([[0], np.asarray(boundary, dtype=np.int64)])[n_d]
-    hit = disc & (k > 0) & ((w_a >= k) | (n_d - w_a >= k))
-    if hit.any():
-        i = int(np.argmax(hit))
-        return i, (A_BETTER if w_a[i] >= k[i] else B_BETTER), int(n_d[i]), int(w_a[i])
-    return None, UNDECIDED, int(n_d[-1]), int(w_a[-1])
+    xa, xb, k = _as_list(a), _as_list(b), _as_list(boundary)
+    if not xa or len(xa) != len(xb):
+        raise ValueError(f"first_crossing needs two paths of equal length >= 1, got {len(xa)} and {len(xb)}")
+    n_d = w_a = 0
+    for i, (ai, bi) in enumerate(zip(xa, xb)):
+        if bool(ai) == bool(bi):
+            continue  # concordant: uses budget, cannot stop the test
+        n_d += 1
+        w_a += bool(ai)
+        need = int(k[n_d - 1])
+        if need > 0:
+            if w_a >= need:
+                return i, A_BETTER, n_d, w_a
+            if n_d - w_a >= need:
+                return i, B_BETTER, n_d, w_a
+    return None, UNDECIDED, n_d, w_a

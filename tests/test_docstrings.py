@@ -127,6 +127,7 @@ NOTHING_TO_CHECK: dict[str, str] = {
     "lbmstats._lai_dp": "documented too, but its one function is numba-compiled (not a Python function)",
     "lbmstats.errors": "exception classes only",
     "lbmstats.vocabulary": "type aliases, constants and the Interval named tuple",
+    "lbmstats.meanings": "the sentences outputs print (constants only)",
     "lbmstats.session": "the package: no code",
     "lbmstats.session.errors": "exception classes only",
     "lbmstats.session.model": "dataclasses whose public methods are properties",

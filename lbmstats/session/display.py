@@ -9,8 +9,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from lbmstats.session.model import Plan
 from lbmstats.session.state import PairState, SessionState
 
@@ -34,18 +32,21 @@ def _posterior(successes: int, n: int, digits: int | None = None) -> tuple[float
     digits: a table prints the values with this many decimals; its quantiles then come from
     lbmstats.exact_tails (importing scipy would cost each `status` call most of its start-up),
     unless one lies within _MARGIN of a rounding boundary. The JSON view (digits None) is scipy's.
+    The table's path does not import lbmstats.posteriors (numpy): it writes out BetaPosterior's
+    uniform-prior posterior Beta(s + 1, n - s + 1) and its mean, which a test pins equal to it.
     """
+    if digits is not None:
+        from lbmstats.exact_tails import beta_ppf
+
+        a, b = successes + 1, n - successes + 1  # BetaPosterior(successes, n): uniform Beta(1, 1) prior
+        scale = 10.0 ** digits
+        qs = ((1.0 - LEVEL) / 2.0, (1.0 + LEVEL) / 2.0)  # as BetaPosterior.interval
+        lo, hi = (beta_ppf(a, b, q) for q in qs)
+        if all(abs((v * scale) % 1.0 - 0.5) > _MARGIN * scale for v in (lo, hi)):
+            return float(a) / float(a + b), (lo, hi)
     from lbmstats.posteriors import BetaPosterior
 
     post = BetaPosterior(successes, n)
-    if digits is not None and post.a.is_integer() and post.b.is_integer():
-        from lbmstats.exact_tails import beta_ppf
-
-        scale = 10.0 ** digits
-        qs = ((1.0 - LEVEL) / 2.0, (1.0 + LEVEL) / 2.0)  # as BetaPosterior.interval
-        lo, hi = (beta_ppf(int(post.a), int(post.b), q) for q in qs)
-        if all(abs((v * scale) % 1.0 - 0.5) > _MARGIN * scale for v in (lo, hi)):
-            return float(post.mean), (lo, hi)
     lo, hi = post.interval(LEVEL)
     return float(post.mean), (float(lo), float(hi))
 
@@ -111,7 +112,7 @@ def assumptions(plan: Plan) -> dict[str, Any]:
         and the dependence check.
     """
     from lbmstats.dependence import LEVEL as DEP_LEVEL
-    from lbmstats.results import CORRECTION_MEANINGS, LETTERS, MODES, NULLS
+    from lbmstats.meanings import CORRECTION_MEANINGS, LETTERS, MODES, NULLS
 
     null: Null = getattr(plan, "null", "independent")
     correction: Correction = getattr(plan, "correction", "bonferroni")
@@ -291,14 +292,12 @@ def dependence(state: SessionState, exact: bool = False) -> tuple[dict[tuple[str
     """
     from lbmstats.dependence import group_dependence, pair_dependences
 
-    plan = state.plan
-    col = {c: j for j, c in enumerate(plan.codes)}
-    x = np.zeros((state.counted, plan.k), dtype=bool)
+    columns = {c: [False] * state.counted for c in state.plan.codes}  # successes of the counted bundles
     for (b, c), e in state.done.items():
         if b <= state.counted:
-            x[b - 1, col[c]] = bool(e.success)
+            columns[c][b - 1] = bool(e.success)
     keys = [(p.a, p.b) for p in state.pairs]
-    checks = dict(zip(keys, pair_dependences([(x[:, col[a]], x[:, col[b]]) for a, b in keys], exact=exact)))
+    checks = dict(zip(keys, pair_dependences([(columns[a], columns[b]) for a, b in keys], exact=exact)))
     return checks, group_dependence(checks, decided={(p.a, p.b) for p in state.pairs if p.decided})
 
 

@@ -9,8 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from itertools import combinations
 
-import numpy as np
-
 from lbmstats.statuses import STATUSES  # noqa: F401  (re-exported: the session's statuses)
 from lbmstats.vocabulary import Correction, Mode
 
@@ -40,7 +38,7 @@ class Plan:
     milestones: tuple[str, ...]
     initial_conditions: tuple[str, ...]
     schedule: tuple[tuple[str, ...], ...]
-    boundary: np.ndarray = field(repr=False, compare=False)
+    boundary: tuple[int, ...] = field(repr=False, compare=False)  # plain ints: no numpy (CLI start-up)
     c: float
     type_one_error: float
     created_at: str

@@ -21,19 +21,18 @@ Rules (docs/session-format.md states them for operators and auditors):
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any
 
-import numpy as np
-import numpy.typing as npt
-
+from lbmstats.multiplicity import bonferroni_level
 from lbmstats.session.errors import SessionError
 from lbmstats.session.model import Entry, Plan
 from lbmstats.stopping_rule import first_crossing
 from lbmstats.vocabulary import A_BETTER, B_BETTER, UNDECIDED, Decision
 
-if TYPE_CHECKING:
-    from lbmstats.sequential_family import FamilyPairOutcome
+# No numpy here: `lbmstats status` and `record` replay the log on every call, and importing numpy
+# would be most of their start-up. Sessions under holm / shaffer import it (sequential_family).
 
 
 @dataclass(frozen=True)
@@ -48,19 +47,19 @@ class PairOutcome:
     wins_b: int
 
 
-def sequential_pair_test(xa: npt.ArrayLike, xb: npt.ArrayLike, boundary: npt.NDArray[np.int64]) -> PairOutcome:
+def sequential_pair_test(xa: Sequence[bool] | Any, xb: Sequence[bool] | Any, boundary: Sequence[int] | Any) -> PairOutcome:
     """Lai's paired test with a given boundary, on the paired successes xa, xb (in order).
 
     Pair i is discordant when xa[i] != xb[i]; after the n-th discordant pair with w wins for one
     side, the test stops for that side when boundary[n-1] > 0 and w >= boundary[n-1]. Concordant
-    pairs use budget but cannot stop the test (the state does not move). Vectorised: cumulative
-    sums against the boundary (`lbmstats.stopping_rule.first_crossing`, the rule LaiTest.run uses).
+    pairs use budget but cannot stop the test (the state does not move). The rule is
+    `lbmstats.stopping_rule.first_crossing`, the one LaiTest.run uses.
 
     Parameters
     ----------
     xa, xb : array_like of bool
         Success of policy a and of policy b in each bundle, in bundle order.
-    boundary : numpy.ndarray of int
+    boundary : sequence of int
         k*(n) per discordant count n = 1, 2, ...: the wins one side needs to be declared better
         (0: no stop possible at that n), calibrated for the pair's level.
 
@@ -70,8 +69,8 @@ def sequential_pair_test(xa: npt.ArrayLike, xb: npt.ArrayLike, boundary: npt.NDA
         The decision ("a>b", "b>a" or "undecided"), the bundle it stopped at, the paired
         observations used, and the discordant count and wins at that point.
     """
-    xa = np.asarray(xa, dtype=bool)
-    xb = np.asarray(xb, dtype=bool)
+    xa = [bool(v) for v in (xa.tolist() if hasattr(xa, "tolist") else xa)]
+    xb = [bool(v) for v in (xb.tolist() if hasattr(xb, "tolist") else xb)]
     if len(xa) == 0:
         return PairOutcome(UNDECIDED, None, 0, 0, 0, 0)
     t, decision, nd, wa = first_crossing(xa, xb, boundary)
@@ -80,7 +79,7 @@ def sequential_pair_test(xa: npt.ArrayLike, xb: npt.ArrayLike, boundary: npt.NDA
     return PairOutcome("a>b" if decision == A_BETTER else "b>a", t + 1, t + 1, nd, wa, nd - wa)
 
 
-def wins_needed(n: int, wins: int, remaining: int, boundary: npt.NDArray[np.int64]) -> int | None:
+def wins_needed(n: int, wins: int, remaining: int, boundary: Sequence[int]) -> int | None:
     """Fewest further discordant wins in a row that would let a side with `wins` of `n` stop.
 
     Parameters
@@ -91,7 +90,7 @@ def wins_needed(n: int, wins: int, remaining: int, boundary: npt.NDArray[np.int6
         That side's wins among them.
     remaining : int
         Bundles left in the budget (each can add at most one discordant win).
-    boundary : numpy.ndarray of int
+    boundary : sequence of int
         The pair's boundary k*(n) (see `sequential_pair_test`).
 
     Returns
@@ -100,12 +99,11 @@ def wins_needed(n: int, wins: int, remaining: int, boundary: npt.NDArray[np.int6
         The number of wins, or None when no run of wins within the remaining bundles reaches the
         boundary (that side can no longer be declared better).
     """
-    if remaining <= 0:
-        return None
-    j = np.arange(1, remaining + 1)
-    kk = boundary[n + j - 1]
-    ok = np.flatnonzero((kk > 0) & (wins + j >= kk))
-    return int(j[ok[0]]) if len(ok) else None
+    for j in range(1, remaining + 1):  # after j more wins in a row: n + j discordant pairs
+        k = int(boundary[n + j - 1])
+        if k > 0 and wins + j >= k:
+            return j
+    return None
 
 
 @dataclass(frozen=True)
@@ -265,45 +263,62 @@ def active_outcomes(entries: tuple[Entry, ...] | list[Entry]) -> list[Entry]:
     return [e for e in entries if e.kind == "outcome" and e.id not in undone]
 
 
-def family_outcomes(plan: Plan, x: npt.NDArray[np.bool_], col: dict[str, int]) -> list[FamilyPairOutcome]:
-    """Every pair's test on the counted bundles x (bundles x codes), under the plan's correction.
+@dataclass(frozen=True)
+class PairRun:
+    """One pair's test under the plan's correction: its outcome and the level and boundary it ran at."""
 
-    The runner is lbmstats.sequential_family.run_family (the one compare uses); its first level's
-    boundary must be the one frozen in the plan, or the session refuses to continue.
+    outcome: PairOutcome
+    alpha: float  # the pair's level (decided: the level it was decided at; undecided: its level now)
+    boundary: tuple[int, ...]  # k*(n), n = 1..n_max, at that level
+
+
+def family_outcomes(plan: Plan, columns: dict[str, list[bool]]) -> list[PairRun]:
+    """Every pair's test on the counted bundles, under the plan's correction.
+
+    Under "bonferroni" each pair runs Lai's rule (`sequential_pair_test`) against the boundary frozen
+    in the plan, at the level alpha/m, exactly what lbmstats.sequential_family.run_family gives with
+    that one-level ladder (the tests check that they agree). Under "holm" / "shaffer" the runner is
+    run_family (the one compare uses); its first level's boundary must be the one frozen in the
+    plan, or the session refuses to continue.
 
     Parameters
     ----------
     plan : Plan
         The session's plan (codes, pairs, alpha, correction, mode, frozen boundary).
-    x : numpy.ndarray of bool
-        (m, k) successes of the m counted bundles, one column per code.
-    col : dict of str to int
-        Code -> column of `x`.
+    columns : dict of str to list of bool
+        Code -> its successes in the m counted bundles, in bundle order.
 
     Returns
     -------
-    list of FamilyPairOutcome
-        One per plan pair, in plan order: decision, stopping bundle, counts, level and boundary.
+    list of PairRun
+        One per plan pair, in plan order: the outcome (decision, stopping bundle, counts), and the
+        level and boundary it was decided with (undecided: its current ones).
 
     Raises
     ------
     SessionError
         The plan's frozen boundary differs from this version's calibration.
     """
-    from lbmstats.sequential_family import Ladder, ladder, run_family
-
     m = len(plan.pairs)
     if plan.correction == "bonferroni":  # exactly the frozen boundary, as sessions always did
-        lad = Ladder.frozen(plan.boundary, plan.alpha, m, plan.mode, "independent", plan.type_one_error)
-    else:
-        lad = ladder(plan.n_max, plan.alpha, m, plan.correction, plan.mode)
-        if not np.array_equal(lad.boundaries[0], plan.boundary):
-            raise SessionError("the boundary frozen in the plan differs from the calibration of this lbmstats "
-                               "version; analyse the session with the version that planned it")
-    paths = [(x[:, col[a]], x[:, col[b]]) for a, b in plan.pairs]
+        level = bonferroni_level(plan.alpha, m)
+        return [PairRun(sequential_pair_test(columns[a], columns[b], plan.boundary), level, plan.boundary)
+                for a, b in plan.pairs]
+    import numpy as np
+
+    from lbmstats.sequential_family import ladder, run_family
+
+    lad = ladder(plan.n_max, plan.alpha, m, plan.correction, plan.mode)
+    if not np.array_equal(lad.boundaries[0], plan.boundary):
+        raise SessionError("the boundary frozen in the plan differs from the calibration of this lbmstats "
+                           "version; analyse the session with the version that planned it")
+    col = {c: j for j, c in enumerate(plan.codes)}
+    paths = [(np.asarray(columns[a], dtype=bool), np.asarray(columns[b], dtype=bool)) for a, b in plan.pairs]
     idx = [(col[a], col[b]) for a, b in plan.pairs]
-    return run_family(paths, plan.n_max, plan.alpha, plan.correction, plan.mode, k=plan.k, pairs=idx,
-                      ladders=[lad] * m)
+    out = run_family(paths, plan.n_max, plan.alpha, plan.correction, plan.mode, k=plan.k, pairs=idx,
+                     ladders=[lad] * m)
+    return [PairRun(PairOutcome(o.decision, o.stopped_at, o.n_pairs, o.n_discordant, o.wins_a, o.wins_b),
+                    o.alpha, tuple(int(v) for v in o.boundary.tolist())) for o in out]
 
 
 def compute_state(plan: Plan, entries: list[Entry] | tuple[Entry, ...]) -> SessionState:
@@ -337,34 +352,32 @@ def compute_state(plan: Plan, entries: list[Entry] | tuple[Entry, ...]) -> Sessi
     while m + 1 in complete:
         m += 1
 
-    # success matrix of the counted bundles: rows = bundles 1..m, columns = codes
-    col = {c: j for j, c in enumerate(plan.codes)}
-    x = np.zeros((m, plan.k), dtype=bool)
+    # successes of the counted bundles 1..m, one list per code
+    columns = {c: [False] * m for c in plan.codes}
     for (b, c), e in done.items():
         if b <= m:
-            x[b - 1, col[c]] = bool(e.success)
+            columns[c][b - 1] = bool(e.success)
 
     remaining = plan.n_max - m
-    outcomes = family_outcomes(plan, x, col)
     pairs = []
-    for (code_a, code_b), out in zip(plan.pairs, outcomes):
+    for (code_a, code_b), run in zip(plan.pairs, family_outcomes(plan, columns)):
+        out, bnd = run.outcome, run.boundary
         n = out.n_discordant
-        bnd = out.boundary
         now = int(bnd[n - 1]) if n > 0 else 0
         if out.decision == UNDECIDED:
             need_a = wins_needed(n, out.wins_a, remaining, bnd)
             need_b = wins_needed(n, out.wins_b, remaining, bnd)
         else:
             need_a = need_b = None
-        po = PairOutcome(out.decision, out.stopped_at, out.n_pairs, out.n_discordant, out.wins_a, out.wins_b)
-        pairs.append(PairState(code_a, code_b, po, now, need_a, need_b, out.alpha))
+        pairs.append(PairState(code_a, code_b, out, now, need_a, need_b, run.alpha))
 
     summaries = []
     for c in plan.codes:
-        s = int(x[:, col[c]].sum())
+        s = sum(columns[c])
         tc = None
         if plan.n_milestones and m:
-            vals = [sum(done[(bb, c)].milestones or ()) / plan.n_milestones for bb in range(1, m + 1)]
-            tc = float(np.mean(vals))
+            # mean fraction of milestones reached: one exact division of the integer total
+            reached = sum(sum(done[(bb, c)].milestones or ()) for bb in range(1, m + 1))
+            tc = reached / (plan.n_milestones * m)
         summaries.append(CodeSummary(c, m, s, tc))
     return SessionState(plan, entries, tuple(active), done, complete, m, tuple(pairs), tuple(summaries))

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import os
 import re
 import sqlite3
@@ -26,8 +27,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
-
-import numpy as np
 
 from lbmstats.atomic import temp_file_beside
 from lbmstats.session import integrity
@@ -321,9 +320,12 @@ class SessionStore:
             raise ValueError("bundle table does not match n_max")
         if any(sorted(v) != list(codes) for v in sched.values()):
             raise ValueError("a bundle's run order is not a permutation of the codes")
-        boundary = np.asarray(kv["boundary"], dtype=np.int64)
-        if boundary.shape != (n_max,):
+        raw = kv["boundary"]
+        if not isinstance(raw, list) or any(isinstance(v, bool) or not isinstance(v, int) for v in raw):
+            raise ValueError("boundary is not a list of integers")
+        if len(raw) != n_max:
             raise ValueError("boundary length does not match n_max")
+        boundary = tuple(raw)
         return Plan(task=kv["task"], policies=tuple(kv["policies"]), codes=codes, n_max=n_max,
                     alpha=float(kv["alpha"]), alpha_pair=float(kv["alpha_pair"]), mode=kv["mode"],
                     condition=kv["condition"], milestones=tuple(kv["milestones"]),
@@ -492,14 +494,14 @@ class SessionStore:
             and a log that fails verification.
         """
         plan = self.plan
-        if not isinstance(bundle, (int, np.integer)) or isinstance(bundle, bool) or not 1 <= bundle <= plan.n_max:
+        if not isinstance(bundle, numbers.Integral) or isinstance(bundle, bool) or not 1 <= bundle <= plan.n_max:
             raise SessionError(f"bundle {bundle} out of range (this session has bundles 1..{plan.n_max})")
         bundle = int(bundle)
         if code not in plan.codes:
             raise SessionError(f"unknown code '{code}' (codes of this session: {', '.join(plan.codes)})")
         if status not in STATUSES:
             raise SessionError(f"unknown status '{status}' (allowed: {', '.join(STATUSES)})")
-        if duration_s is not None and not (isinstance(duration_s, (int, float, np.integer, np.floating))
+        if duration_s is not None and not (isinstance(duration_s, numbers.Real)
                                            and math.isfinite(duration_s) and duration_s >= 0):
             raise SessionError(f"duration must be a finite number of seconds >= 0 (got {duration_s})")
         ms: tuple[bool, ...] | None = None

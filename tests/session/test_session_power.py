@@ -21,6 +21,7 @@ def simulate_pairs(boundary: np.ndarray, p_a: float, p_b: float, n_sims: int, se
     decision: +1 a>b, -1 b>a, 0 undecided; bundles used counts n_max when undecided.
     """
     rng = np.random.default_rng(seed)
+    boundary = np.asarray(boundary, dtype=np.int64)  # a plan keeps it as a tuple of ints
     n_max = len(boundary)
     xa = rng.random((n_sims, n_max)) < p_a
     xb = rng.random((n_sims, n_max)) < p_b

@@ -17,8 +17,9 @@ from session_testutil import cli_env, make_session
 # never needed to record an outcome or show the blind status
 NOT_AT_START = ("pandas", "pyarrow", "scipy.stats", "scipy.optimize", "statsmodels", "numba", "altair",
                 "vl_convert", "matplotlib", "yaml", "lbmstats.lai", "lbmstats.compare", "lbmstats.schema")
-# nor to draw the status table (its Beta quantiles and dependence p-values: lbmstats.exact_tails)
-NOT_FOR_TABLE = ("scipy", "scipy.special")
+# nor to draw the status table (its Beta quantiles and dependence p-values: lbmstats.exact_tails;
+# the log's replay and Lai's rule in pure Python: lbmstats.session.state, lbmstats.stopping_rule)
+NOT_FOR_TABLE = ("scipy", "scipy.special", "numpy", "lbmstats.posteriors", "lbmstats.sequential_family")
 
 _PROBE = r"""
 import json, sys
@@ -79,6 +80,7 @@ def test_table_intervals_print_scipy_digits():
     for s, n in cases:
         mean, (lo, hi) = _posterior(s, n, digits=3)
         post = BetaPosterior(s, n)
+        assert mean == post.mean  # the table's own uniform-prior posterior is BetaPosterior's
         ref_lo, ref_hi = post.interval(LEVEL)
         assert f"{mean:.3f} [{lo:.3f}, {hi:.3f}]" == f"{post.mean:.3f} [{ref_lo:.3f}, {ref_hi:.3f}]", (s, n)
         assert abs(lo - ref_lo) < 1e-10 and abs(hi - ref_hi) < 1e-10

@@ -198,3 +198,35 @@ def test_status_says_the_evaluation_may_stop_when_no_pair_can_be_decided(tmp_pat
     r = run_cli("status", path)
     assert r.code == 0 and "the evaluation may stop now" in " ".join(r.out.split())
     assert "2 remaining bundle(s)" in undecidable_line(state)
+
+
+def test_bonferroni_sessions_run_the_family_runner_s_rule(tmp_path):
+    """Under Bonferroni the state tests each pair with Lai's rule on the frozen boundary, without
+    numpy; it must give exactly what sequential_family.run_family gives with that one-level ladder
+    (decision, stopping bundle, counts, level and boundary), on random paths of every length."""
+    from lbmstats.sequential_family import Ladder, run_family
+    from lbmstats.session.state import family_outcomes
+
+    plan = make_session(tmp_path / "s.lbms", policies=("A", "B", "C", "D"), n_max=40, seed=3).plan
+    assert plan.correction == "bonferroni"
+    m = len(plan.pairs)
+    lad = Ladder.frozen(plan.boundary, plan.alpha, m, plan.mode, "independent", plan.type_one_error)
+    col = {c: j for j, c in enumerate(plan.codes)}
+    rng = np.random.default_rng(17)
+    decided = 0
+    for _ in range(150):
+        rates = rng.uniform(0, 1, plan.k)
+        n = int(rng.integers(0, plan.n_max + 1))
+        x = rng.random((n, plan.k)) < rates
+        columns = {c: [bool(v) for v in x[:, col[c]]] for c in plan.codes}
+        got = family_outcomes(plan, columns)
+        ref = run_family([(x[:, col[a]], x[:, col[b]]) for a, b in plan.pairs], plan.n_max, plan.alpha,
+                         "bonferroni", plan.mode, k=plan.k, pairs=[(col[a], col[b]) for a, b in plan.pairs],
+                         ladders=[lad] * m)
+        for g, r in zip(got, ref, strict=True):
+            o = g.outcome
+            assert (o.decision, o.stopped_at, o.n_pairs, o.n_discordant, o.wins_a, o.wins_b) == \
+                (r.decision, r.stopped_at, r.n_pairs, r.n_discordant, r.wins_a, r.wins_b)
+            assert g.alpha == r.alpha and g.boundary == tuple(r.boundary.tolist())
+            decided += o.decision != "undecided"
+    assert decided > 100  # stopping was exercised, not only "undecided"
