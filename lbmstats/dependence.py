@@ -218,7 +218,19 @@ def _outcomes(x: Any) -> list[bool]:
 
 
 def _table(xa: Any, xb: Any) -> tuple[int, int, int, int]:
-    """(n11, n10, n01, n00): pairs with (A, B) = (success, success), (success, failure), ..."""
+    """(n11, n10, n01, n00): pairs with (A, B) = (success, success), (success, failure), ...
+
+    numpy arrays (compare's long paths) are counted with numpy, anything else (a session's lists)
+    in pure Python, so that the session's status table does not import numpy.
+    """
+    if type(xa).__module__ == "numpy" and type(xb).__module__ == "numpy":
+        import numpy as np
+
+        u, v = np.asarray(xa, dtype=bool), np.asarray(xb, dtype=bool)
+        if u.shape != v.shape or u.ndim != 1:
+            raise ValueError("xa and xb must be 1-d arrays of equal length")
+        n11_, sa_, sb_ = int(np.count_nonzero(u & v)), int(np.count_nonzero(u)), int(np.count_nonzero(v))
+        return n11_, sa_ - n11_, sb_ - n11_, len(u) - sa_ - sb_ + n11_
     a, b = _outcomes(xa), _outcomes(xb)
     if len(a) != len(b):
         raise ValueError("xa and xb must be 1-d arrays of equal length")

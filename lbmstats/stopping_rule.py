@@ -1,9 +1,10 @@
-"""Lai's stopping rule on one path of paired outcomes: its one implementation (pure Python).
+"""Lai's stopping rule on one path of paired outcomes: its one implementation.
 
 `lbmstats.lai.LaiTest.run` and the live session's pair test (`lbmstats.session.state`) both call
 `first_crossing`; `lbmstats.sequential_family.batch_crossings` is the same rule vectorised over
-many simulated paths (tests check that they agree). Free of numpy and scipy, so that the session
-CLI (`lbmstats status`, `record`) starts without importing either; numpy arrays are accepted.
+many simulated paths (tests check that they agree). The module does not import numpy: the session
+CLI (`lbmstats status`, `record`) passes plain lists and starts without it; numpy arrays are walked
+with numpy (imported by their caller already).
 """
 
 from __future__ import annotations
@@ -19,13 +20,25 @@ def _as_list(x: Any) -> list[Any]:
     return x.tolist() if hasattr(x, "tolist") else list(x)
 
 
+def _stops(n_discordant: Any, wins_a: Any, need: Any) -> tuple[Any, Any]:
+    """The rule itself: after n discordant pairs with w wins for A, does A stop, does B stop?
+
+    Elementwise on numpy arrays or on plain ints alike (``&`` of comparisons), so the vectorised
+    and the pure-Python walk of `first_crossing` apply the same expression.
+    """
+    live = need > 0
+    return live & (wins_a >= need), live & (n_discordant - wins_a >= need)
+
+
 def first_crossing(a: Sequence[bool] | Any, b: Sequence[bool] | Any,
                    boundary: Sequence[int] | Any) -> tuple[int | None, Decision, int, int]:
     """Lai's stopping rule on one path of paired outcomes: the one implementation.
 
     Pair i is discordant when a[i] != b[i]; after the n-th discordant pair, with w wins for one
     side, the test stops for that side when boundary[n-1] > 0 and w >= boundary[n-1]. Concordant
-    pairs use budget but cannot stop the test. One pass over the path, O(len).
+    pairs use budget but cannot stop the test. The stopping condition is written once
+    (`_stops`); numpy arrays (compare's paths, up to many thousand pairs) are walked with
+    cumulative sums, anything else (a session's lists) pair by pair, without importing numpy.
 
     Parameters
     ----------
@@ -48,6 +61,8 @@ def first_crossing(a: Sequence[bool] | Any, b: Sequence[bool] | Any,
     wins_a : int
         A's discordant wins (a True, b False) up to that same pair.
     """
+    if type(a).__module__ == "numpy" and type(b).__module__ == "numpy":
+        return _first_crossing_arrays(a, b, boundary)  # compare's long paths: the walk in numpy
     xa, xb, k = _as_list(a), _as_list(b), _as_list(boundary)
     if not xa or len(xa) != len(xb):
         raise ValueError(f"first_crossing needs two paths of equal length >= 1, got {len(xa)} and {len(xb)}")
@@ -57,10 +72,27 @@ def first_crossing(a: Sequence[bool] | Any, b: Sequence[bool] | Any,
             continue  # concordant: uses budget, cannot stop the test
         n_d += 1
         w_a += bool(ai)
-        need = int(k[n_d - 1])
-        if need > 0:
-            if w_a >= need:
-                return i, A_BETTER, n_d, w_a
-            if n_d - w_a >= need:
-                return i, B_BETTER, n_d, w_a
+        stop_a, stop_b = _stops(n_d, w_a, int(k[n_d - 1]))
+        if stop_a or stop_b:
+            return i, (A_BETTER if stop_a else B_BETTER), n_d, w_a
     return None, UNDECIDED, n_d, w_a
+
+
+def _first_crossing_arrays(a: Any, b: Any, boundary: Any) -> tuple[int | None, Decision, int, int]:
+    """`first_crossing` on numpy arrays: cumulative counts over the path, then `_stops` elementwise."""
+    import numpy as np
+
+    a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
+    if a.ndim != 1 or len(a) == 0 or a.shape != b.shape:
+        raise ValueError(f"first_crossing needs two paths of equal length >= 1, got shapes {a.shape} and {b.shape}")
+    at = np.flatnonzero(a != b)  # index of the j-th discordant pair
+    if len(at) == 0:
+        return None, UNDECIDED, 0, 0
+    wins = np.cumsum(a[at])  # A's wins after it
+    n_d = np.arange(1, len(at) + 1)
+    stop_a, stop_b = _stops(n_d, wins, np.asarray(boundary, dtype=np.int64)[: len(at)])
+    hit = stop_a | stop_b
+    if hit.any():
+        j = int(np.argmax(hit))
+        return int(at[j]), (A_BETTER if stop_a[j] else B_BETTER), j + 1, int(wins[j])
+    return None, UNDECIDED, len(at), int(wins[-1])

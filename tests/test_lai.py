@@ -861,6 +861,9 @@ def test_lai_rule_has_one_implementation_shared_by_sessions_and_the_family_runne
         m = int(rng.integers(1, 61))
         xa, xb = rng.random(m) < pa, rng.random(m) < pb
         i, decision, nd, wa = stopping_rule.first_crossing(xa, xb, test.boundary)
+        # numpy arrays are walked with cumulative sums, lists pair by pair: the same answer
+        assert stopping_rule.first_crossing(xa.tolist(), xb.tolist(), tuple(test.boundary.tolist())) == \
+            (i, decision, nd, wa)
         stop = None if i is None else i + 1
         decided += stop is not None
         r = test.run(xa, xb)
