@@ -325,6 +325,14 @@ def rot6d_to_matrix(r6: npt.ArrayLike, *, complete: bool = False) -> npt.NDArray
     Returns
     -------
     array (..., 3, 3) float64 with R R^T = I and det R = +1; an exact encoding decodes exactly.
+
+    Raises
+    ------
+    ValueError
+        The last axis is not of length 6.
+    DegenerateRotationError
+        A vector holds NaN or inf, or (unless `complete`) a row is (near) zero or the rows are
+        (near) parallel.
     """
     r = np.asarray(r6, dtype=np.float64)
     if r.shape[-1] != 6:

@@ -377,6 +377,11 @@ def main(argv: list[str] | None = None) -> None:
     ----------
     argv : list of str or None
         Arguments without the program name; None reads sys.argv.
+
+    Raises
+    ------
+    SystemExit
+        Always, with the exit code: 0 success, 1 abort, 2 user or usage error, 130 interrupted.
     """
     from lbmstats.entry import error_line, run_typer
 

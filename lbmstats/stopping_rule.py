@@ -60,6 +60,12 @@ def first_crossing(a: Sequence[bool] | Any, b: Sequence[bool] | Any,
         The number of discordant pairs up to the stopping pair (the last pair when undecided).
     wins_a : int
         A's discordant wins (a True, b False) up to that same pair.
+
+    Raises
+    ------
+    ValueError
+        The paths are empty or of different lengths, or the boundary covers fewer pairs than the
+        path's discordant ones.
     """
     if type(a).__module__ == "numpy" and type(b).__module__ == "numpy":
         return _first_crossing_arrays(a, b, boundary)  # compare's long paths: the walk in numpy
@@ -72,6 +78,8 @@ def first_crossing(a: Sequence[bool] | Any, b: Sequence[bool] | Any,
             continue  # concordant: uses budget, cannot stop the test
         n_d += 1
         w_a += bool(ai)
+        if n_d > len(k):
+            raise ValueError(f"the boundary covers {len(k)} discordant pairs, the path has more")
         stop_a, stop_b = _stops(n_d, w_a, int(k[n_d - 1]))
         if stop_a or stop_b:
             return i, (A_BETTER if stop_a else B_BETTER), n_d, w_a
@@ -90,6 +98,8 @@ def _first_crossing_arrays(a: Any, b: Any, boundary: Any) -> tuple[int | None, D
         return None, UNDECIDED, 0, 0
     wins = np.cumsum(a[at])  # A's wins after it
     n_d = np.arange(1, len(at) + 1)
+    if len(at) > len(boundary):
+        raise ValueError(f"the boundary covers {len(boundary)} discordant pairs, the path has {len(at)}")
     stop_a, stop_b = _stops(n_d, wins, np.asarray(boundary, dtype=np.int64)[: len(at)])
     hit = stop_a | stop_b
     if hit.any():

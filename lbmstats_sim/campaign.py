@@ -83,6 +83,11 @@ def run_campaign(tasks: Iterable[str], policies: Mapping[str, PolicyFactory | st
     -------
     pandas.DataFrame
         The rollout table (lbmstats.schema columns first), sorted by task, condition, policy, trial.
+
+    Raises
+    ------
+    ValueError
+        `image_size` or `cameras` given together with a `backend`, or no policy.
     """
     if backend is None:
         from .backends.station import StationBackend

@@ -106,7 +106,18 @@ class ObjectSpec:
         return (s[0], s[1])
 
     def grasp_width(self) -> float:
-        """Object width between the fingers for a top-down grasp across the body y axis."""
+        """Object width between the fingers for a top-down grasp across the body y axis.
+
+        Returns
+        -------
+        float
+            The width in m.
+
+        Raises
+        ------
+        ValueError
+            The object's shape is not graspable.
+        """
         s = self.size
         if self.shape in ("cylinder", "sphere", "capsule"):
             return 2 * s[0]
@@ -220,6 +231,11 @@ def add_object(parent: mujoco.MjsBody, obj: ObjectSpec, pos: np.ndarray, yaw: fl
     -------
     mujoco.MjsBody
         The new body.
+
+    Raises
+    ------
+    ValueError
+        A chest that is not fixed, or an unknown shape.
     """
     quat = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
     body = parent.add_body(name=obj.name, pos=list(pos), quat=quat)

@@ -118,6 +118,11 @@ def sample_placements(objects: tuple[ObjectSpec, ...], regions: dict[str, Region
     -------
     dict of str to (numpy.ndarray, float)
         Per object its position (3,) in m and yaw in rad.
+
+    Raises
+    ------
+    SamplingError
+        No non-overlapping configuration was found in `max_tries` restarts.
     """
     fixed = [(np.asarray(p, float)[:2], r) for p, r in (avoid or [])]
     for _attempt in range(max_tries):

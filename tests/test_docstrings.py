@@ -2,8 +2,10 @@
 
 Issue 11: every public function or method (name not starting with ``_``) defined in a module of
 `MODULES` that takes an argument besides self/cls has a ``Parameters`` section naming each
-argument, and one whose return annotation is not None has a ``Returns`` section. Properties and
-objects imported from elsewhere are not checked here. Extend `MODULES` to bring more modules under
+argument, one whose return annotation is not None has a ``Returns`` section, and one that raises
+an exception itself (``raise X`` in its own body; bare re-raises and private control-flow
+exceptions left out) has a ``Raises`` section. Properties and objects imported from elsewhere are
+not checked here. Extend `MODULES` to bring more modules under
 the rule.
 
 Typer commands are exempt: their documentation is the ``--help`` text of their options (the
@@ -120,6 +122,10 @@ MODULES: tuple[str, ...] = (
     "lbmstats_policy.text",
     "lbmstats_policy.train",
 )
+
+class _Private(Exception):
+    """Control flow of a test function (left out of the Raises rule, as ``_Quit`` is)."""
+
 
 # Modules of the three packages with no public function or method to check (each says why).
 NOTHING_TO_CHECK: dict[str, str] = {
@@ -247,3 +253,51 @@ def test_numpydoc_sections(fn: Callable[..., Any]) -> None:
             assert re.search(rf"^(\*{{0,2}}\w+, )*\*{{0,2}}{p}\b", doc, re.MULTILINE), f"parameter {p!r} not documented"
     if sig.return_annotation not in (None, "None", inspect.Signature.empty) and params:
         assert _has_section(doc, "Returns"), "no numpydoc Returns section"
+    raised = _raised(fn)
+    if raised:
+        assert _has_section(doc, "Raises"), f"no numpydoc Raises section (raises {sorted(raised)})"
+
+
+def _raised(fn: Callable[..., Any]) -> set[str]:
+    """Exceptions a function raises itself (``raise X`` / ``raise X(...)`` in its own body, not in
+    nested functions; bare re-raises and private control-flow exceptions such as ``_Quit`` left out)."""
+    import ast
+    import textwrap
+
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(fn))).body[0]
+    except (OSError, TypeError):
+        return set()
+    found: set[str] = set()
+    todo = list(ast.iter_child_nodes(tree))
+    while todo:
+        node = todo.pop()
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
+            continue
+        if isinstance(node, ast.Raise) and node.exc is not None:
+            exc = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+            name = exc.attr if isinstance(exc, ast.Attribute) else getattr(exc, "id", "?")
+            if not name.startswith("_"):
+                found.add(name)
+        todo.extend(ast.iter_child_nodes(node))
+    return found
+
+
+def test_raises_rule_sees_raises() -> None:
+    """The Raises check finds a function's own raises, and only those."""
+
+    def raises_two(x: int) -> int:
+        if x:
+            raise ValueError("x")
+        try:
+            return 1
+        except KeyError:
+            raise  # a bare re-raise is the caller's exception
+        finally:
+            raise _Private from None
+
+    def nested() -> None:
+        def inner() -> None:
+            raise TypeError
+
+    assert _raised(raises_two) == {"ValueError"} and _raised(nested) == set()
