@@ -8,9 +8,10 @@ data_fraction column) and writes, under OUT_DIR/figures/:
                                    (uniform Beta(1, 1) prior), per target and condition
   completion_vs_fraction.{png,svg} posterior mean task completion, 95 % credible intervals
                                    (Dirichlet, lbmstats' default prior)
-  summary.json / summary.md        the numbers behind both, the data-efficiency ratio and, when
-                                   step 5's OUT_DIR/compare_by_fraction.json and compare_all.json
-                                   exist, the issue's pass mark read off them (see pass_mark)
+  summary.json / summary.md        the numbers behind both, the data-efficiency ratio, the
+                                   milestone funnel (where rollouts stop) and, when step 5's
+                                   OUT_DIR/compare_by_fraction.json and compare_all.json exist,
+                                   the issue's pass mark read off them (see pass_mark)
 Data-efficiency: for each target and condition, the smallest fraction f at which the finetuned
 policy's posterior mean success reaches single-task's at 100 % (None if none does, and undefined
 when single-task at 100 % had no success at all); the ratio is
@@ -50,6 +51,25 @@ def summarise(df: pd.DataFrame) -> pd.DataFrame:
                      "successes": int(g["success"].sum()), "success_mean": beta.mean, "success_low": lo,
                      "success_high": hi, "tc_mean": tc.mean, "tc_low": tlo, "tc_high": thi})
     return pd.DataFrame(rows)
+
+
+def funnel(df: pd.DataFrame) -> list[dict[str, object]]:
+    """Where the policies fail: per task, condition and policy, the fraction of ok rollouts that
+    reached each milestone (in the task's order), and their success rate. Empty without a
+    ``milestones`` column. A descriptive count, no test."""
+    if "milestones" not in df.columns:
+        return []
+    ok = df[(df["status"] == "ok") & df["milestones"].notna()]
+    out = []
+    for (task, cond, policy), g in ok.groupby(["task", "condition", "policy"], sort=True):
+        reached = [list(m) for m in g["milestones"]]
+        width = max((len(m) for m in reached), default=0)
+        names = (str(g["milestone_names"].iloc[0]).split(",") if "milestone_names" in g.columns
+                 and isinstance(g["milestone_names"].iloc[0], str) else [f"m{i + 1}" for i in range(width)])
+        rates = {name: sum(bool(m[i]) for m in reached if i < len(m)) / len(g) for i, name in enumerate(names)}
+        out.append({"task": task, "condition": cond, "policy": policy, "n": len(g), "reached": rates,
+                    "success": float(g["success"].mean())})
+    return out
 
 
 def efficiency(s: pd.DataFrame) -> list[dict[str, object]]:
@@ -161,9 +181,10 @@ def main(out_dir: str) -> None:
             e["lai_finetuned_vs_single_task_100"] = (
                 _decision(across, "success", str(e["task"]), str(e["condition"]), f"finetuned_{pct}",
                           "single_task_100") if pct else None)
+    stages = funnel(df)
     atomic_write_bytes(figs / "summary.json", json.dumps({"per_policy": s.to_dict("records"),
-                                                           "data_efficiency": eff, "pass_mark": marks},
-                                                          indent=1).encode())
+                                                           "data_efficiency": eff, "pass_mark": marks,
+                                                           "milestone_funnel": stages}, indent=1).encode())
     lines = ["| task | condition | policy | successes / n | success (95% CI) | task completion (95% CI) |",
              "|---|---|---|---|---|---|"]
     for r in s.sort_values(["task", "condition", "kind", "percent"]).itertuples():
@@ -198,6 +219,17 @@ def main(out_dir: str) -> None:
             k = sum(bool(m["passes"]) for m in marks if m["condition"] == cond)
             lines.append(f"\n{cond}: the pass mark holds on {k} of "
                          f"{sum(m['condition'] == cond for m in marks)} targets (issue 13 asks for at least 2).")
+    if stages:
+        lines += ["", "Where the rollouts stop (fraction of ok rollouts reaching each milestone, in order; "
+                  "descriptive, no test)", ""]
+        for (task, cond), rows in pd.DataFrame(stages).groupby(["task", "condition"], sort=True):
+            names = list(rows.iloc[0]["reached"])
+            lines += [f"{task}, {cond}:", "", "| policy | n | " + " | ".join(names) + " | success |",
+                      "|---|---|" + "---|" * len(names) + "---|"]
+            for r in rows.itertuples():
+                lines.append(f"| {r.policy} | {r.n} | " + " | ".join(f"{r.reached.get(m, 0.0):.2f}" for m in names)
+                             + f" | {r.success:.2f} |")
+            lines.append("")
     atomic_write_bytes(figs / "summary.md", ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
 

@@ -50,3 +50,18 @@ def test_fails_when_one_small_fraction_is_undecided_or_half_is_worse():
     bf, ac = _jsons({10: "a>b", 25: "a>b"}, {10: "b>a", 25: "b>a", 50: "b>a"})
     (m,) = mf.pass_mark(bf, ac, ["t"], ["nominal"])
     assert (m["A"], m["B"], m["passes"], m["smallest_not_worse_percent"]) == (True, False, False, None)
+
+
+def test_funnel_counts_each_milestone_over_ok_rollouts():
+    import pandas as pd
+
+    df = pd.DataFrame({
+        "task": "t", "condition": "nominal", "policy": ["a"] * 4 + ["b"] * 2,
+        "status": ["ok", "ok", "ok", "infra_failure", "ok", "ok"],
+        "milestones": [[True, True], [True, False], [False, False], [True, True], [True, True], [True, True]],
+        "milestone_names": "grasped,placed", "success": [True, False, False, True, True, False]})
+    got = {r["policy"]: r for r in mf.funnel(df)}
+    assert got["a"]["n"] == 3 and got["a"]["reached"] == {"grasped": 2 / 3, "placed": 1 / 3}
+    assert got["a"]["success"] == 1 / 3  # the infra failure is left out
+    assert got["b"]["reached"] == {"grasped": 1.0, "placed": 1.0} and got["b"]["success"] == 0.5
+    assert mf.funnel(df.drop(columns="milestones")) == []
