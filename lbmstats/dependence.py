@@ -206,17 +206,6 @@ def pair_dependences(pairs: Sequence[tuple[Any, Any]], exact: bool = False) -> l
     return out
 
 
-def _outcomes(x: Any) -> list[bool]:
-    """One pair side's outcomes as a list of bools (as ``np.asarray(x, dtype=bool)`` would read them)."""
-    vals = x.tolist() if hasattr(x, "tolist") else x
-    if isinstance(vals, (str, bytes)) or not hasattr(vals, "__iter__"):
-        raise ValueError("xa and xb must be 1-d arrays of equal length")
-    vals = list(vals)
-    if any(isinstance(v, (list, tuple)) for v in vals):  # a nested (2-d) input
-        raise ValueError("xa and xb must be 1-d arrays of equal length")
-    return [bool(v) for v in vals]
-
-
 def _table(xa: Any, xb: Any) -> tuple[int, int, int, int]:
     """(n11, n10, n01, n00): pairs with (A, B) = (success, success), (success, failure), ...
 
@@ -231,7 +220,12 @@ def _table(xa: Any, xb: Any) -> tuple[int, int, int, int]:
             raise ValueError("xa and xb must be 1-d arrays of equal length")
         n11_, sa_, sb_ = int(np.count_nonzero(u & v)), int(np.count_nonzero(u)), int(np.count_nonzero(v))
         return n11_, sa_ - n11_, sb_ - n11_, len(u) - sa_ - sb_ + n11_
-    a, b = _outcomes(xa), _outcomes(xb)
+    from lbmstats.stopping_rule import outcome_list
+
+    try:
+        a, b = outcome_list(xa), outcome_list(xb)
+    except ValueError:
+        raise ValueError("xa and xb must be 1-d arrays of equal length") from None
     if len(a) != len(b):
         raise ValueError("xa and xb must be 1-d arrays of equal length")
     n11 = sum(u and v for u, v in zip(a, b))

@@ -20,6 +20,36 @@ def _as_list(x: Any) -> list[Any]:
     return x.tolist() if hasattr(x, "tolist") else list(x)
 
 
+def outcome_list(x: Any, name: str = "outcomes") -> list[bool]:
+    """One path's outcomes as a list of bools, as ``np.asarray(x, dtype=bool)`` reads a 1-d input.
+
+    Parameters
+    ----------
+    x : sequence of bool-like, or a 1-d numpy array or pandas Series
+        The outcomes, in order.
+    name : str
+        What the message calls them.
+
+    Returns
+    -------
+    list of bool
+        ``bool(v)`` of each item.
+
+    Raises
+    ------
+    ValueError
+        `x` is a string, not iterable, or not one-dimensional (an item is itself a sequence, e.g.
+        a column of shape (n, 1), whose items would all read as True).
+    """
+    vals = x.tolist() if hasattr(x, "tolist") else x
+    if isinstance(vals, (str, bytes)) or not hasattr(vals, "__iter__"):
+        raise ValueError(f"{name} must be a 1-d sequence of outcomes, got {type(x).__name__}")
+    vals = list(vals)
+    if any(isinstance(v, (list, tuple)) for v in vals):
+        raise ValueError(f"{name} must be one-dimensional (an item is itself a sequence)")
+    return [bool(v) for v in vals]
+
+
 def _stops(n_discordant: Any, wins_a: Any, need: Any) -> tuple[Any, Any]:
     """The rule itself: after n discordant pairs with w wins for A, does A stop, does B stop?
 
@@ -64,22 +94,23 @@ def first_crossing(a: Sequence[bool] | Any, b: Sequence[bool] | Any,
     Raises
     ------
     ValueError
-        The paths are empty or of different lengths, or the boundary covers fewer pairs than the
-        path's discordant ones.
+        The paths are not one-dimensional, are empty or of different lengths, or the boundary
+        covers fewer pairs than the path's discordant ones (the same message on both walks).
     """
     if type(a).__module__ == "numpy" and type(b).__module__ == "numpy":
         return _first_crossing_arrays(a, b, boundary)  # compare's long paths: the walk in numpy
-    xa, xb, k = _as_list(a), _as_list(b), _as_list(boundary)
+    xa, xb, k = outcome_list(a, "a"), outcome_list(b, "b"), _as_list(boundary)
     if not xa or len(xa) != len(xb):
         raise ValueError(f"first_crossing needs two paths of equal length >= 1, got {len(xa)} and {len(xb)}")
+    discordant = sum(ai != bi for ai, bi in zip(xa, xb))
+    if discordant > len(k):  # checked before the walk, as the array walk does
+        raise ValueError(f"the boundary covers {len(k)} discordant pairs, the path has {discordant}")
     n_d = w_a = 0
     for i, (ai, bi) in enumerate(zip(xa, xb)):
-        if bool(ai) == bool(bi):
+        if ai == bi:
             continue  # concordant: uses budget, cannot stop the test
         n_d += 1
-        w_a += bool(ai)
-        if n_d > len(k):
-            raise ValueError(f"the boundary covers {len(k)} discordant pairs, the path has more")
+        w_a += ai
         stop_a, stop_b = _stops(n_d, w_a, int(k[n_d - 1]))
         if stop_a or stop_b:
             return i, (A_BETTER if stop_a else B_BETTER), n_d, w_a
@@ -91,8 +122,11 @@ def _first_crossing_arrays(a: Any, b: Any, boundary: Any) -> tuple[int | None, D
     import numpy as np
 
     a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
-    if a.ndim != 1 or len(a) == 0 or a.shape != b.shape:
-        raise ValueError(f"first_crossing needs two paths of equal length >= 1, got shapes {a.shape} and {b.shape}")
+    if a.ndim != 1 or b.ndim != 1:
+        raise ValueError("a must be one-dimensional (an item is itself a sequence)" if a.ndim != 1
+                         else "b must be one-dimensional (an item is itself a sequence)")
+    if len(a) == 0 or len(a) != len(b):
+        raise ValueError(f"first_crossing needs two paths of equal length >= 1, got {len(a)} and {len(b)}")
     at = np.flatnonzero(a != b)  # index of the j-th discordant pair
     if len(at) == 0:
         return None, UNDECIDED, 0, 0

@@ -138,6 +138,8 @@ class ChunkCache:
         df : pandas.DataFrame
             Its rows.
         """
-        from lbmstats.schema import write_rollouts
+        from lbmstats.schema import RolloutTableWarning, write_rollouts
 
-        write_rollouts(df, self.path(chunk))
+        with warnings.catch_warnings():  # as in `load`: the whole table warns once, not each chunk
+            warnings.simplefilter("ignore", RolloutTableWarning)
+            write_rollouts(df, self.path(chunk))

@@ -28,7 +28,7 @@ from typing import Any
 from lbmstats.multiplicity import bonferroni_level
 from lbmstats.session.errors import SessionError
 from lbmstats.session.model import Entry, Plan
-from lbmstats.stopping_rule import first_crossing
+from lbmstats.stopping_rule import first_crossing, outcome_list
 from lbmstats.vocabulary import A_BETTER, B_BETTER, UNDECIDED, Decision
 
 # No numpy here: `lbmstats status` and `record` replay the log on every call, and importing numpy
@@ -69,8 +69,7 @@ def sequential_pair_test(xa: Sequence[bool] | Any, xb: Sequence[bool] | Any, bou
         The decision ("a>b", "b>a" or "undecided"), the bundle it stopped at, the paired
         observations used, and the discordant count and wins at that point.
     """
-    xa = [bool(v) for v in (xa.tolist() if hasattr(xa, "tolist") else xa)]
-    xb = [bool(v) for v in (xb.tolist() if hasattr(xb, "tolist") else xb)]
+    xa, xb = outcome_list(xa, "xa"), outcome_list(xb, "xb")
     if len(xa) == 0:
         return PairOutcome(UNDECIDED, None, 0, 0, 0, 0)
     t, decision, nd, wa = first_crossing(xa, xb, boundary)

@@ -321,8 +321,10 @@ class SessionStore:
         if any(sorted(v) != list(codes) for v in sched.values()):
             raise ValueError("a bundle's run order is not a permutation of the codes")
         raw = kv["boundary"]
-        if not isinstance(raw, list) or any(isinstance(v, bool) or not isinstance(v, int) for v in raw):
-            raise ValueError("boundary is not a list of integers")
+        # k*(n) wins out of n discordant pairs: 0 (no stop at n) to n, as every calibration gives
+        if not isinstance(raw, list) or any(isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= n
+                                            for n, v in enumerate(raw, start=1)):
+            raise ValueError("boundary is not a list of win counts k(n) with 0 <= k(n) <= n")
         if len(raw) != n_max:
             raise ValueError("boundary length does not match n_max")
         boundary = tuple(raw)

@@ -186,6 +186,18 @@ def test_a_recomputed_chain_passes_operator_checks_but_not_the_key(tmp_path):
     assert not (tmp_path / "r.parquet").exists()
 
 
+@pytest.mark.parametrize("boundary", ["[-1,-1,-1,-1,-1,-1,-1,-1,-1,-1,-1,-1]", "[2,1,1,1,1,1,1,1,1,1,1,1]",
+                                      "[1.0,1,1,1,1,1,1,1,1,1,1,1]", "[true,1,1,1,1,1,1,1,1,1,1,1]",
+                                      "[9223372036854775808,1,1,1,1,1,1,1,1,1,1,1]"])
+def test_an_impossible_boundary_is_refused_even_with_a_recomputed_chain(tmp_path, boundary):
+    """k*(n) is a count of wins out of n discordant pairs: outside 0..n no calibration wrote it."""
+    p = _session(tmp_path)
+    _sql(p, "DROP TRIGGER plan_frozen_u", f"UPDATE plan SET value = '{boundary}' WHERE key = 'boundary'")
+    _recompute_chain(p)
+    line = _one_line_error(run_cli("status", p))
+    assert "boundary is not a list of win counts k(n) with 0 <= k(n) <= n" in line
+
+
 def test_rewrite_before_an_unblinding_is_caught_by_its_countersignature(tmp_path):
     p = _session(tmp_path)
     k = key_path(p)

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from lbmstats.schema import read_rollouts
+from lbmstats.schema import read_rollouts, write_rollouts
 from lbmstats_sim import campaign
 from lbmstats_sim.campaign import OUTCOME_COLUMNS, run_campaign
 from lbmstats_sim.cli import _split_specs, main
@@ -91,6 +91,30 @@ def test_resumed_chunks_do_not_repeat_the_tables_warnings(tmp_path):
     messages = [str(w.message) for w in seen if issubclass(w.category, RolloutTableWarning)]
     assert not [m for m in messages if ".chunks" in m], messages
     assert any("task_completion = 1" in m for m in messages), messages  # the table itself still warns
+
+
+def test_writing_a_chunk_does_not_warn_about_it(tmp_path):
+    """A new chunk is cached without the table's plausibility warning (the whole table warns once)."""
+    import types
+    import warnings
+
+    from lbmstats.schema import RolloutTableWarning
+    from lbmstats_sim.resume import ChunkCache
+
+    out = tmp_path / "r.parquet"
+    run_campaign(["stack_red_on_blue"], {"expert": ExpertFactory()}, ["nominal"], trials=1, seed=5,
+                 executor="serial", out=out, chunk_size=1, progress=False)
+    d = pd.read_parquet(next((tmp_path / "r.parquet.chunks").glob("*.parquet")))
+    d["success"] = False  # every milestone reached and still no success: what the validation warns about
+    d["milestones"] = [[True] * len(m) for m in d["milestones"]]
+    d["task_completion"] = 1.0
+    with pytest.warns(RolloutTableWarning):  # the check is live for a table the user writes
+        write_rollouts(d, tmp_path / "t.parquet")
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        ChunkCache(tmp_path).write(types.SimpleNamespace(key="k"), d)
+    assert (tmp_path / "k.parquet").exists()
+    assert not [w for w in seen if issubclass(w.category, RolloutTableWarning)]
 
 
 def test_failed_rollout_is_recorded_not_fatal():
