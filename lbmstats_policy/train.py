@@ -15,6 +15,7 @@ import json
 import math
 import os
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -22,11 +23,20 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import torch
 
-from .checkpoint import Checkpoint
+from .checkpoint import Checkpoint, SourceNormalizers
 from .config import PolicyConfig
-from .data import BalancedSampler, EpisodeLike, SourceData, cut_windows, fit_normalizers, normalized_source
+from .data import (
+    BalancedSampler,
+    EpisodeLike,
+    SourceData,
+    SourceWindows,
+    cut_windows,
+    fit_normalizers,
+    normalized_source,
+)
 from .ema import EMA
 from .model import DiTNoisePredictor
+from .normalizer import CLIP
 from .schedule import NoiseSchedule
 from .text import TextEncoder
 
@@ -218,8 +228,52 @@ def prepare_sources(
         windows.append(w)
     if mode == "station":
         shared = station if station is not None else fit_normalizers(windows)
+        if station is not None:
+            for w in windows:
+                _warn_if_clipped(w, shared)  # type: ignore[arg-type]
         return [normalized_source(w, shared) for w in windows]  # type: ignore[arg-type]
     return [normalized_source(w, (reuse or {}).get(w.name) or fit_normalizers([w])) for w in windows]  # type: ignore[arg-type]
+
+
+CLIPPED_SHARE = 0.10  # a dimension clipped in more of the samples than this is reported
+
+
+def clipped_dims(w: SourceWindows, normalizers: SourceNormalizers) -> dict[str, list[tuple[int, float]]]:
+    """Dimensions of `w` that an inherited normaliser clips in more than CLIPPED_SHARE of the samples.
+
+    A finetune in station mode keeps its init's normaliser, fitted on the pretraining data; values
+    beyond its range are clipped at ±CLIP, so the policy cannot tell them apart.
+
+    Parameters
+    ----------
+    w : SourceWindows
+        The finetuning source's raw windows.
+    normalizers : SourceNormalizers
+        The inherited normalisers.
+
+    Returns
+    -------
+    dict of str to list of (int, float)
+        For "state" and "action": (dimension, share of the values clipped) of each dimension over
+        the threshold; empty lists when none is.
+    """
+    out: dict[str, list[tuple[int, float]]] = {}
+    for name, raw, norm in (("state", w.state, normalizers.state), ("action", w.action, normalizers.action)):
+        y = 2.0 * (np.asarray(raw, dtype=np.float64) - norm.lo) / (norm.hi - norm.lo) - 1.0
+        share = (np.abs(y) > CLIP).mean(axis=(0, 1))
+        share[norm.passthrough] = 0.0
+        out[name] = [(int(d), float(share[d])) for d in np.flatnonzero(share > CLIPPED_SHARE)]
+    return out
+
+
+def _warn_if_clipped(w: SourceWindows, normalizers: SourceNormalizers) -> None:
+    for name, dims in clipped_dims(w, normalizers).items():
+        if dims:
+            shown = ", ".join(f"{d} ({share:.0%})" for d, share in dims[:8]) + (" ..." if len(dims) > 8 else "")
+            warnings.warn(f"source {w.name!r}: {len(dims)} {name} dimension(s) lie outside the init's station "
+                          f"normaliser and are clipped at ±{CLIP:g} in more than {CLIPPED_SHARE:.0%} of the samples "
+                          f"(dimension: share clipped): {shown}; the finetune cannot tell those values apart",
+                          stacklevel=2)
 
 
 def train(

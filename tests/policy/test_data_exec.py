@@ -268,3 +268,34 @@ def test_station_normalizer_pools_sources_and_maps_one_number_to_one_value() -> 
     # rot6d dims and presence bits pass through (objects slot: xyz, rot6d, present)
     st_mask = sta[0].normalizers.state.passthrough
     assert st_mask[29 + 3:29 + 10].all() and not st_mask[29:29 + 3].any()
+
+
+def test_a_finetune_is_told_when_the_inherited_normaliser_clips_its_data() -> None:
+    """Station mode keeps the init's normaliser; data beyond its range are clipped at ±1.5, which
+    the finetune cannot see through: prepare_sources warns, naming the dimensions and shares."""
+    import warnings
+
+    from lbmstats_policy.data import cut_windows, fit_normalizers
+    from lbmstats_policy.train import clipped_dims, prepare_sources
+
+    cfg = _tiny_cfg()
+    tcfg = TrainConfig(low_motion_filter=False)
+    kw = dict(horizon=cfg.horizon, n_obs_steps=cfg.n_obs_steps, use_objects=True, low_motion_filter=False)
+    eps = reach_dataset(("reach_0",), n=4, seed=1)
+    w = cut_windows("reach_0", eps, **kw)
+    own = fit_normalizers([w])
+    assert clipped_dims(w, own) == {"state": [], "action": []}  # its own normaliser clips 2 % at most
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        prepare_sources({"reach_0": eps}, cfg, tcfg, mode="station", station=own)  # no warning
+    # an init whose range of state dimension 0 is a tenth of this data's, centred on its middle
+    lo, hi = own.state.lo.copy(), own.state.hi.copy()
+    mid, half = (lo[:, 0] + hi[:, 0]) / 2, (hi[:, 0] - lo[:, 0]) / 20
+    lo[:, 0], hi[:, 0] = mid - half, mid + half
+    narrow = SourceNormalizers(action=own.action, state=Normalizer(lo, hi, own.state.passthrough))
+    got = clipped_dims(w, narrow)
+    assert [d for d, _ in got["state"]] == [0] and got["action"] == []
+    y = np.abs(2 * (w.state[..., 0] - lo[:, 0]) / (hi[:, 0] - lo[:, 0]) - 1)
+    assert got["state"][0][1] == pytest.approx(float((y > 1.5).mean()))
+    with pytest.warns(UserWarning, match=r"1 state dimension\(s\) lie outside the init's station normaliser"):
+        prepare_sources({"reach_0": eps}, cfg, tcfg, mode="station", station=narrow)
