@@ -97,9 +97,27 @@ class Normalizer:
             float32, same shape.
         """
         self._check(x.shape)
-        y = 2.0 * (np.asarray(x, dtype=np.float64) - self.lo) / (self.hi - self.lo) - 1.0
-        y = np.where(self.passthrough, x, np.clip(y, -CLIP, CLIP))
+        y = np.where(self.passthrough, x, np.clip(self._affine(x), -CLIP, CLIP))
         return y.astype(np.float32)
+
+    def _affine(self, x: np.ndarray) -> np.ndarray:
+        return 2.0 * (np.asarray(x, dtype=np.float64) - self.lo) / (self.hi - self.lo) - 1.0
+
+    def clipped(self, x: np.ndarray) -> np.ndarray:
+        """Which values `normalize` clips: beyond ±CLIP after the affine map (passthrough: never).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            (..., T, D) raw values.
+
+        Returns
+        -------
+        numpy.ndarray
+            bool, same shape.
+        """
+        self._check(x.shape)
+        return (np.abs(self._affine(x)) > CLIP) & ~self.passthrough
 
     def unnormalize(self, y: np.ndarray) -> np.ndarray:
         """Inverse affine map of `normalize` (exact inverse inside the clip range).

@@ -259,9 +259,7 @@ def clipped_dims(w: SourceWindows, normalizers: SourceNormalizers) -> dict[str, 
     """
     out: dict[str, list[tuple[int, float]]] = {}
     for name, raw, norm in (("state", w.state, normalizers.state), ("action", w.action, normalizers.action)):
-        y = 2.0 * (np.asarray(raw, dtype=np.float64) - norm.lo) / (norm.hi - norm.lo) - 1.0
-        share = (np.abs(y) > CLIP).mean(axis=(0, 1))
-        share[norm.passthrough] = 0.0
+        share = norm.clipped(raw).mean(axis=(0, 1))
         out[name] = [(int(d), float(share[d])) for d in np.flatnonzero(share > CLIPPED_SHARE)]
     return out
 
