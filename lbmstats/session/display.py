@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from lbmstats.session.model import Plan
-from lbmstats.session.state import PairState, SessionState
+from lbmstats.session.state import PairState, SessionState, success_columns
 
 if TYPE_CHECKING:  # rich is imported where a table is drawn (`record` prints one only after a bundle)
     from rich.console import Console
@@ -292,10 +292,7 @@ def dependence(state: SessionState, exact: bool = False) -> tuple[dict[tuple[str
     """
     from lbmstats.dependence import group_dependence, pair_dependences
 
-    columns = {c: [False] * state.counted for c in state.plan.codes}  # successes of the counted bundles
-    for (b, c), e in state.done.items():
-        if b <= state.counted:
-            columns[c][b - 1] = bool(e.success)
+    columns = success_columns(state.plan.codes, state.done, state.counted)
     keys = [(p.a, p.b) for p in state.pairs]
     checks = dict(zip(keys, pair_dependences([(columns[a], columns[b]) for a, b in keys], exact=exact)))
     return checks, group_dependence(checks, decided={(p.a, p.b) for p in state.pairs if p.decided})

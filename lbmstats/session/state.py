@@ -21,7 +21,7 @@ Rules (docs/session-format.md states them for operators and auditors):
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -320,6 +320,30 @@ def family_outcomes(plan: Plan, columns: dict[str, list[bool]]) -> list[PairRun]
                     o.alpha, tuple(int(v) for v in o.boundary.tolist())) for o in out]
 
 
+def success_columns(codes: Sequence[str], done: Mapping[tuple[int, str], Entry], counted: int) -> dict[str, list[bool]]:
+    """Per code, its successes in the counted bundles 1..counted, in bundle order.
+
+    Parameters
+    ----------
+    codes : sequence of str
+        The session's blind codes.
+    done : mapping of (bundle, code) to Entry
+        The active ok outcomes, one per slot.
+    counted : int
+        How many leading bundles are complete (every code has an outcome in each).
+
+    Returns
+    -------
+    dict of str to list of bool
+        Code -> whether its rollout in bundle b succeeded, at index b - 1.
+    """
+    columns = {c: [False] * counted for c in codes}
+    for (b, c), e in done.items():
+        if b <= counted:
+            columns[c][b - 1] = bool(e.success)
+    return columns
+
+
 def compute_state(plan: Plan, entries: list[Entry] | tuple[Entry, ...]) -> SessionState:
     """Replay the log against the plan (see the module docstring for the rules).
 
@@ -351,11 +375,7 @@ def compute_state(plan: Plan, entries: list[Entry] | tuple[Entry, ...]) -> Sessi
     while m + 1 in complete:
         m += 1
 
-    # successes of the counted bundles 1..m, one list per code
-    columns = {c: [False] * m for c in plan.codes}
-    for (b, c), e in done.items():
-        if b <= m:
-            columns[c][b - 1] = bool(e.success)
+    columns = success_columns(plan.codes, done, m)
 
     remaining = plan.n_max - m
     pairs = []
