@@ -172,6 +172,8 @@ def _public_callables(module_name: str) -> Iterator[tuple[str, Callable[..., Any
     for name, obj in vars(module).items():
         if name.startswith("_") or getattr(obj, "__module__", None) != module_name:
             continue
+        if not inspect.isfunction(obj) and inspect.isfunction(getattr(obj, "__wrapped__", None)):
+            obj = obj.__wrapped__  # a decorated function (functools.lru_cache): check what it wraps
         if inspect.isfunction(obj):
             if obj in commands:
                 continue  # a typer command: documented by its options' help (module docstring)
@@ -231,6 +233,13 @@ def test_every_module_is_under_the_rule() -> None:
     assert found - set(MODULES) - set(NOTHING_TO_CHECK) == set()
     assert set(MODULES) | set(NOTHING_TO_CHECK) <= found  # no stale entries
     assert not set(MODULES) & set(NOTHING_TO_CHECK)
+
+
+def test_cached_functions_are_under_the_rule() -> None:
+    """functools.lru_cache hides a function from inspect.isfunction; the rule unwraps it."""
+    names = dict(_public_callables("lbmstats.sequential_family"))
+    assert "lbmstats.sequential_family.ladder" in names
+    assert inspect.isfunction(names["lbmstats.sequential_family.ladder"])
 
 
 def test_typer_commands_are_recognised() -> None:
