@@ -7,7 +7,8 @@
 #      scratch on the same demonstrations for the same number of steps;
 #   3. evaluate every policy of a target in one paired campaign (same trial seeds, so the same
 #      initial conditions, for every policy), TRIALS trials per condition;
-#   4. judge with `lbmstats compare --by domain,condition,data_fraction` (finetuned vs single-task at
+#   4. evaluate the LBM on its own pretraining tasks (LBM_TRIALS each: what pretraining gave);
+#   5. judge with `lbmstats compare --by domain,condition,data_fraction` (finetuned vs single-task at
 #      each fraction) and `lbmstats compare` over all policies of a target (across fractions), and
 #      `lbmstats report`; draw success and task completion against data fraction.
 #
@@ -29,6 +30,7 @@ TARGET_DEMOS=${TARGET_DEMOS:-100} # demonstrations recorded per target (100 %)
 FRACTIONS=${FRACTIONS:-10,25,50,100}  # percent of TARGET_DEMOS used for finetuning / single-task
 FT_STEPS=${FT_STEPS:-500}         # finetuning steps = single-task steps (the same budget)
 TRIALS=${TRIALS:-100}             # evaluation trials per policy and condition
+LBM_TRIALS=${LBM_TRIALS:-20}      # nominal trials of the LBM on each pretraining task (0: none)
 CONDITIONS=${CONDITIONS:-nominal,physical_shift}
 SEED=${SEED:-0}                   # training seed and campaign seed
 THREADS=${THREADS:-1}             # torch threads per training process
@@ -112,7 +114,15 @@ for target in ${TARGETS//,/ }; do
 done
 for p in "${pids[@]}"; do wait "$p"; done
 
-# 4. one paired campaign per target: every policy of the target on the same trials
+# 4. what pretraining gave: the LBM on each of its own pretraining tasks (reported, not judged)
+if [ "$LBM_TRIALS" -gt 0 ]; then
+    step "evaluate the LBM on its pretraining tasks ($LBM_TRIALS nominal trials each)"
+    t="$OUT/lbm_pretraining_tasks.parquet"
+    have "$t" || lbmstats-policy eval "$OUT/lbm.safetensors" --label lbm --tasks "$PRETRAIN_TASKS" \
+        --conditions nominal --trials "$LBM_TRIALS" --seed "$SEED" --workers "$JOBS" -o "$t"
+fi
+
+# 5. one paired campaign per target: every policy of the target on the same trials
 tables=()
 for target in ${TARGETS//,/ }; do
     ckpts=(); labels=()
@@ -128,7 +138,7 @@ for target in ${TARGETS//,/ }; do
     tables+=("$t")
 done
 
-# 5. statistics: one table of every target's campaign (pairs never cross tasks)
+# 6. statistics: one table of every target's campaign (pairs never cross tasks)
 step "compare and report"
 python - "$OUT/rollouts.parquet" "${tables[@]}" <<'EOF'
 import sys

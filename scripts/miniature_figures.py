@@ -11,7 +11,9 @@ data_fraction column) and writes, under OUT_DIR/figures/:
   summary.json / summary.md        the numbers behind both, the data-efficiency ratio, the
                                    milestone funnel (where rollouts stop) and, when step 5's
                                    OUT_DIR/compare_by_fraction.json and compare_all.json exist,
-                                   the issue's pass mark read off them (see pass_mark)
+                                   the issue's pass mark read off them (see pass_mark), and,
+                                   when OUT_DIR/lbm_pretraining_tasks.parquet exists, the LBM's
+                                   success on each of its pretraining tasks
 Data-efficiency: for each target and condition, the smallest fraction f at which the finetuned
 policy's posterior mean success reaches single-task's at 100 % (None if none does, and undefined
 when single-task at 100 % had no success at all); the ratio is
@@ -51,6 +53,19 @@ def summarise(df: pd.DataFrame) -> pd.DataFrame:
                      "successes": int(g["success"].sum()), "success_mean": beta.mean, "success_low": lo,
                      "success_high": hi, "tc_mean": tc.mean, "tc_low": tlo, "tc_high": thi})
     return pd.DataFrame(rows)
+
+
+def pretraining_check(df: pd.DataFrame) -> list[dict[str, object]]:
+    """What pretraining gave: per pretraining task, the LBM's successes over its ok rollouts, with the
+    uniform-prior Beta posterior mean and 95 % equal-tailed credible interval. Reported, not judged."""
+    rows: list[dict[str, object]] = []
+    ok = df[df["status"] == "ok"]
+    for task, g in ok.groupby("task", sort=True):
+        beta = BetaPosterior(int(g["success"].sum()), len(g))
+        lo, hi = beta.interval(0.95)
+        rows.append({"task": str(task), "n": len(g), "successes": int(g["success"].sum()),
+                     "success_mean": beta.mean, "success_low": lo, "success_high": hi})
+    return rows
 
 
 def funnel(df: pd.DataFrame) -> list[dict[str, object]]:
@@ -182,9 +197,12 @@ def main(out_dir: str) -> None:
                 _decision(across, "success", str(e["task"]), str(e["condition"]), f"finetuned_{pct}",
                           "single_task_100") if pct else None)
     stages = funnel(df)
+    lbm_table = out / "lbm_pretraining_tasks.parquet"
+    lbm = pretraining_check(read_rollouts(lbm_table)) if lbm_table.exists() else None
     atomic_write_bytes(figs / "summary.json", json.dumps({"per_policy": s.to_dict("records"),
                                                            "data_efficiency": eff, "pass_mark": marks,
-                                                           "milestone_funnel": stages}, indent=1).encode())
+                                                           "milestone_funnel": stages,
+                                                           "lbm_on_pretraining_tasks": lbm}, indent=1).encode())
     lines = ["| task | condition | policy | successes / n | success (95% CI) | task completion (95% CI) |",
              "|---|---|---|---|---|---|"]
     for r in s.sort_values(["task", "condition", "kind", "percent"]).itertuples():
@@ -230,6 +248,12 @@ def main(out_dir: str) -> None:
                 lines.append(f"| {r.policy} | {r.n} | " + " | ".join(f"{r.reached.get(m, 0.0):.2f}" for m in names)
                              + f" | {r.success:.2f} |")
             lines.append("")
+    if lbm:
+        lines += ["", "The LBM on its pretraining tasks (nominal; what pretraining gave the finetunes; "
+                  "Beta(1, 1) posterior, 95 % credible interval; reported, not judged)", "",
+                  "| task | successes / n | success (95% CI) |", "|---|---|---|"]
+        lines += [f"| {r['task']} | {r['successes']}/{r['n']} | {r['success_mean']:.3f} "
+                  f"[{r['success_low']:.3f}, {r['success_high']:.3f}] |" for r in lbm]
     atomic_write_bytes(figs / "summary.md", ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
 

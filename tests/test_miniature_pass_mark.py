@@ -65,3 +65,15 @@ def test_funnel_counts_each_milestone_over_ok_rollouts():
     assert got["a"]["success"] == 1 / 3  # the infra failure is left out
     assert got["b"]["reached"] == {"grasped": 1.0, "placed": 1.0} and got["b"]["success"] == 0.5
     assert mf.funnel(df.drop(columns="milestones")) == []
+
+
+def test_pretraining_check_counts_ok_rollouts_per_task():
+    import pandas as pd
+
+    df = pd.DataFrame({"task": ["a", "a", "a", "b"], "success": [True, False, True, False],
+                       "status": ["ok", "ok", "infra_failure", "ok"]})
+    rows = {r["task"]: r for r in mf.pretraining_check(df)}
+    assert (rows["a"]["successes"], rows["a"]["n"]) == (1, 2)      # the infra failure is left out
+    assert rows["a"]["success_mean"] == 2 / 4                       # Beta(1 + 1, 1 + 1)
+    assert (rows["b"]["successes"], rows["b"]["n"], rows["b"]["success_mean"]) == (0, 1, 1 / 3)
+    assert 0 < rows["b"]["success_low"] < rows["b"]["success_mean"] < rows["b"]["success_high"] < 1

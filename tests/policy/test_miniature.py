@@ -26,7 +26,7 @@ def test_miniature_experiment_script_runs_and_is_paired(tmp_path) -> None:
         pytest.skip("needs bash")
     env = {**os.environ, "PRETRAIN_TASKS": "mug_on_plate,apple_on_plate", "TARGETS": "mug_on_coaster",
            "PRE_DEMOS": "2", "PRE_STEPS": "4", "TARGET_DEMOS": "4", "FRACTIONS": "50,100", "FT_STEPS": "3",
-           "TRIALS": "1", "JOBS": "2", "BATCH": "8",
+           "TRIALS": "1", "LBM_TRIALS": "1", "JOBS": "2", "BATCH": "8",
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     out = tmp_path / "run"
     r = subprocess.run(["bash", str(ROOT / "scripts" / "lbm_miniature.sh"), str(out)], env=env,
@@ -45,6 +45,9 @@ def test_miniature_experiment_script_runs_and_is_paired(tmp_path) -> None:
     assert by_fraction["group_by"] == ["domain", "condition", "data_fraction"]
     assert "finetuned_50" in json.dumps(by_fraction) and "single_task_100" in json.dumps(by_fraction)
     assert (out / "report.html").stat().st_size > 0
+    lbm = read_rollouts(out / "lbm_pretraining_tasks.parquet")  # the LBM on its own pretraining tasks
+    assert sorted(lbm["task"]) == ["apple_on_plate", "mug_on_plate"] and set(lbm["policy"]) == {"lbm"}
+    assert "The LBM on its pretraining tasks" in (out / "figures" / "summary.md").read_text()
     for name in ("success_vs_fraction.png", "completion_vs_fraction.png", "summary.md", "summary.json"):
         assert (out / "figures" / name).stat().st_size > 0
     from lbmstats_policy.checkpoint import load_checkpoint
@@ -60,4 +63,4 @@ def test_miniature_experiment_script_runs_and_is_paired(tmp_path) -> None:
     # a second run reuses every output (resumable) and still succeeds
     r2 = subprocess.run(["bash", str(ROOT / "scripts" / "lbm_miniature.sh"), str(out)], env=env,
                         capture_output=True, text=True, timeout=300)
-    assert r2.returncode == 0 and r2.stderr.count("reusing") == 9, r2.stderr[-2000:]
+    assert r2.returncode == 0 and r2.stderr.count("reusing") == 10, r2.stderr[-2000:]
