@@ -30,7 +30,7 @@ def _counts(s: dict[str, int], kind: str) -> str:
     return " / ".join(str(s[f"{kind}_{p}"]) for p in FRACTIONS)
 
 
-@pytest.mark.parametrize("table", ["v2/mug_on_coaster_rollouts.parquet"])
+@pytest.mark.parametrize("table", ["v2/mug_on_coaster_rollouts.parquet", "v2/carrot_in_blue_bin_rollouts.parquet"])
 def test_v2_success_counts_are_the_tables(table: str) -> None:
     s = _successes(table)
     phrase = (f"single-task {_counts(s, 'single_task')} of 100 at 10 / 25 / 50 / 100 %, "
