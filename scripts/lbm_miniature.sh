@@ -32,7 +32,9 @@ FT_STEPS=${FT_STEPS:-500}         # finetuning steps = single-task steps (the sa
 TRIALS=${TRIALS:-100}             # evaluation trials per policy and condition
 LBM_TRIALS=${LBM_TRIALS:-20}      # nominal trials of the LBM on each pretraining task (0: none)
 CONDITIONS=${CONDITIONS:-nominal,physical_shift}
-SEED=${SEED:-0}                   # training seed and campaign seed
+SEED=${SEED:-0}                   # training seed
+CAMPAIGN_SEED=${CAMPAIGN_SEED:-$SEED}  # evaluation campaign seed (trial seeds); a confirmatory
+                                  # campaign of the same checkpoints uses another one
 THREADS=${THREADS:-1}             # torch threads per training process
 JOBS=${JOBS:-2}                   # trainings / evaluation workers at a time
 BATCH=${BATCH:-32}
@@ -60,7 +62,7 @@ train() {  # train OUT_CKPT ARGS...: skip when the checkpoint exists; a rerun re
 }
 
 # 1. demonstrations (scripted expert). Pretraining and target demos use trial seeds far from the
-#    evaluation campaign's (which derives its seeds from SEED), so no evaluated initial condition
+#    evaluation campaign's (which derives its seeds from CAMPAIGN_SEED), so no evaluated initial condition
 #    was demonstrated.
 pre_data=()
 for task in ${PRETRAIN_TASKS//,/ }; do
@@ -119,7 +121,7 @@ if [ "$LBM_TRIALS" -gt 0 ]; then
     step "evaluate the LBM on its pretraining tasks ($LBM_TRIALS nominal trials each)"
     t="$OUT/lbm_pretraining_tasks.parquet"
     have "$t" || lbmstats-policy eval "$OUT/lbm.safetensors" --label lbm --tasks "$PRETRAIN_TASKS" \
-        --conditions nominal --trials "$LBM_TRIALS" --seed "$SEED" --workers "$JOBS" -o "$t"
+        --conditions nominal --trials "$LBM_TRIALS" --seed "$CAMPAIGN_SEED" --workers "$JOBS" -o "$t"
 fi
 
 # 5. one paired campaign per target: every policy of the target on the same trials
@@ -134,7 +136,7 @@ for target in ${TARGETS//,/ }; do
     step "evaluate $target (${#ckpts[@]} policies x $TRIALS trials x $CONDITIONS)"
     t="$OUT/$target/rollouts.parquet"
     have "$t" || lbmstats-policy eval "${ckpts[@]}" --label "$(IFS=,; echo "${labels[*]}")" --tasks "$target" \
-        --conditions "$CONDITIONS" --trials "$TRIALS" --seed "$SEED" --workers "$JOBS" -o "$t"
+        --conditions "$CONDITIONS" --trials "$TRIALS" --seed "$CAMPAIGN_SEED" --workers "$JOBS" -o "$t"
     tables+=("$t")
 done
 

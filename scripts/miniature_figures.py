@@ -9,7 +9,7 @@ data_fraction column) and writes, under OUT_DIR/figures/:
   completion_vs_fraction.{png,svg} posterior mean task completion, 95 % credible intervals
                                    (Dirichlet, lbmstats' default prior)
   summary.json / summary.md        the numbers behind both, the data-efficiency ratio, the
-                                   milestone funnel (where rollouts stop) and, when step 5's
+                                   milestone funnel (where rollouts stop) and, when step 6's
                                    OUT_DIR/compare_by_fraction.json and compare_all.json exist,
                                    the issue's pass mark read off them (see pass_mark), and,
                                    when OUT_DIR/lbm_pretraining_tasks.parquet exists, the LBM's
@@ -56,15 +56,17 @@ def summarise(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def pretraining_check(df: pd.DataFrame) -> list[dict[str, object]]:
-    """What pretraining gave: per pretraining task, the LBM's successes over its ok rollouts, with the
-    uniform-prior Beta posterior mean and 95 % equal-tailed credible interval. Reported, not judged."""
+    """What pretraining gave: per policy, condition and pretraining task, the LBM's successes over its
+    ok rollouts, with the uniform-prior Beta posterior mean and 95 % equal-tailed credible interval.
+    Reported, not judged."""
     rows: list[dict[str, object]] = []
     ok = df[df["status"] == "ok"]
-    for task, g in ok.groupby("task", sort=True):
+    for (policy, cond, task), g in ok.groupby(["policy", "condition", "task"], sort=True):
         beta = BetaPosterior(int(g["success"].sum()), len(g))
         lo, hi = beta.interval(0.95)
-        rows.append({"task": str(task), "n": len(g), "successes": int(g["success"].sum()),
-                     "success_mean": beta.mean, "success_low": lo, "success_high": hi})
+        rows.append({"policy": str(policy), "condition": str(cond), "task": str(task), "n": len(g),
+                     "successes": int(g["success"].sum()), "success_mean": beta.mean,
+                     "success_low": lo, "success_high": hi})
     return rows
 
 
@@ -251,9 +253,9 @@ def main(out_dir: str) -> None:
     if lbm:
         lines += ["", "The LBM on its pretraining tasks (nominal; what pretraining gave the finetunes; "
                   "Beta(1, 1) posterior, 95 % credible interval; reported, not judged)", "",
-                  "| task | successes / n | success (95% CI) |", "|---|---|---|"]
-        lines += [f"| {r['task']} | {r['successes']}/{r['n']} | {r['success_mean']:.3f} "
-                  f"[{r['success_low']:.3f}, {r['success_high']:.3f}] |" for r in lbm]
+                  "| policy | condition | task | successes / n | success (95% CI) |", "|---|---|---|---|---|"]
+        lines += [f"| {r['policy']} | {r['condition']} | {r['task']} | {r['successes']}/{r['n']} | "
+                  f"{r['success_mean']:.3f} [{r['success_low']:.3f}, {r['success_high']:.3f}] |" for r in lbm]
     atomic_write_bytes(figs / "summary.md", ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
 

@@ -47,3 +47,51 @@ def test_lbm_pretraining_task_counts_are_the_table() -> None:
     for task, row in per_task.iterrows():
         assert f"| `{task}` | {int(row['sum'])} |" in doc, f"miniature.md misquotes the LBM on {task}"
     assert f"{int(per_task['sum'].sum())} of 180 in all" in doc
+
+
+V2_SECTIONS = {"mug_on_coaster": "**`mug_on_coaster`, measured 2026-12-17.**",
+               "carrot_in_blue_bin": "**`carrot_in_blue_bin` under v2, measured 2026-12-17**"}
+
+
+def _v2_section(task: str) -> str:
+    """The doc's v2 results of one target: from its opening phrase to the next target's or heading."""
+    doc = _doc()
+    start = doc.index(V2_SECTIONS[task])
+    ends = [i for i in (doc.find(m, start + 1) for m in (*V2_SECTIONS.values(), "### ")) if i > start]
+    return doc[start:min(ends)]
+
+
+def _welch_p(task: str, condition: str = "nominal") -> dict[float, float]:
+    """Data fraction -> Welch p of finetuned against single-task, read off compare_by_fraction.txt."""
+    text = re.sub(r"\s+", " ", (DOCS / "miniature" / "v2" / "compare_by_fraction.txt").read_text())
+    out = {}
+    head = rf"task completion · domain=sim, condition={condition}, data_fraction=([\d.]+), task={task}\b"
+    for m in re.finditer(head, text):
+        w = re.compile(r"\(welch, α=0\.05; p=([0-9.e+-]+)\)").search(text, m.end())
+        assert w is not None
+        out[float(m.group(1))] = float(w.group(1))
+    return out
+
+
+@pytest.mark.parametrize("task", list(V2_SECTIONS))
+def test_v2_welch_p_values_are_the_compare_output(task: str) -> None:
+    p = _welch_p(task)
+    assert sorted(p) == [0.1, 0.25, 0.5, 1.0]
+    m = re.search(r"Welch: single-task better at 25, 50,? (?:and )?100 % \(p = ([^,]+), ([^,]+), ([^)]+)\), "
+                  r"undecided at 10 % \(p = ([\d.]+)\)", _v2_section(task))
+    assert m is not None, f"miniature.md's {task} section no longer states its Welch p-values"
+    quoted = [float(x) for x in m.groups()]
+    for q, actual in zip(quoted, [p[0.25], p[0.5], p[1.0], p[0.1]]):
+        assert q == pytest.approx(actual, rel=0.03), f"{task}: quoted p = {q}, compare says {actual}"
+
+
+def test_v2_carrot_physical_shift_counts_are_the_table() -> None:
+    s = _successes("v2/carrot_in_blue_bin_rollouts.parquet", "physical_shift")
+    phrase = f"success single-task {_counts(s, 'single_task')}, finetuned {_counts(s, 'finetuned')} of 100"
+    assert phrase in _v2_section("carrot_in_blue_bin")
+
+
+def test_lbm_closest_tasks_sum_is_the_table() -> None:
+    s = pd.read_parquet(DOCS / "miniature" / "v2" / "lbm_pretraining_tasks.parquet")
+    closest = s[s["task"].isin(["mug_on_plate", "apple_on_plate", "lemon_in_red_bin"])]
+    assert f"have {int(closest['success'].sum())} success in {len(closest)}" in _doc()

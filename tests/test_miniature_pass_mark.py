@@ -70,9 +70,12 @@ def test_funnel_counts_each_milestone_over_ok_rollouts():
 def test_pretraining_check_counts_ok_rollouts_per_task():
     import pandas as pd
 
-    df = pd.DataFrame({"task": ["a", "a", "a", "b"], "success": [True, False, True, False],
-                       "status": ["ok", "ok", "infra_failure", "ok"]})
-    rows = {r["task"]: r for r in mf.pretraining_check(df)}
+    df = pd.DataFrame({"task": ["a", "a", "a", "b", "a"], "success": [True, False, True, False, True],
+                       "status": ["ok", "ok", "infra_failure", "ok", "ok"],
+                       "policy": ["lbm"] * 4 + ["other"], "condition": "nominal"})
+    checks = mf.pretraining_check(df)
+    assert [(r["policy"], r["task"]) for r in checks] == [("lbm", "a"), ("lbm", "b"), ("other", "a")]  # not pooled
+    rows = {r["task"]: r for r in checks if r["policy"] == "lbm"}
     assert (rows["a"]["successes"], rows["a"]["n"]) == (1, 2)      # the infra failure is left out
     assert rows["a"]["success_mean"] == 2 / 4                       # Beta(1 + 1, 1 + 1)
     assert (rows["b"]["successes"], rows["b"]["n"], rows["b"]["success_mean"]) == (0, 1, 1 / 3)
