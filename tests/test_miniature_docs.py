@@ -95,3 +95,17 @@ def test_lbm_closest_tasks_sum_is_the_table() -> None:
     s = pd.read_parquet(DOCS / "miniature" / "v2" / "lbm_pretraining_tasks.parquet")
     closest = s[s["task"].isin(["mug_on_plate", "apple_on_plate", "lemon_in_red_bin"])]
     assert f"have {int(closest['success'].sum())} success in {len(closest)}" in _doc()
+
+
+def test_second_training_seed_counts_are_the_table() -> None:
+    s = pd.read_parquet(DOCS / "miniature" / "v2" / "mug_on_coaster_seed1_rollouts.parquet")
+    assert set(s["condition"]) == {"nominal"} and (s.groupby("policy").size() == 100).all()
+    n = {str(k): int(v) for k, v in s.groupby("policy")["success"].sum().items()}
+    v2 = _successes("v2/mug_on_coaster_rollouts.parquet")
+    phrase = (f"single-task seed 1 {n['single_task_100_seed1']}/100 (seed 0: {v2['single_task_100']}), "
+              f"finetuned seed 1 {n['finetuned_100_seed1']}/100 (seed 0: {v2['finetuned_100']})")
+    assert phrase in _doc()
+    # the same trials as v2's campaign, so the rows pair with it
+    v2_seeds = pd.read_parquet(DOCS / "miniature" / "v2" / "mug_on_coaster_rollouts.parquet")
+    v2_seeds = v2_seeds[v2_seeds["condition"] == "nominal"].drop_duplicates("trial").set_index("trial")["seed"]
+    assert (s.set_index("trial")["seed"].groupby(level=0).first() == v2_seeds).all()
