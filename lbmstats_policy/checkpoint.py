@@ -8,8 +8,8 @@ One `.safetensors` file holds:
            instr_source (JSON: instruction -> source), lang_instructions (JSON list), info (JSON),
            obs_layout (the observation layout of lbmstats.action_observation it was trained on;
            absent = layout 1)
-info records the normaliser mode ("per-source" or "station": then every norm.<i> is the same
-station-wide normaliser) and the sim's task version. A checkpoint that sees the objects vector
+info records the normaliser mode ("per-source", or "station" / "workspace": then every norm.<i>
+is the same station-wide normaliser) and the sim's task version. A checkpoint that sees the objects vector
 (config.objects_dim > 0) of another layout is refused; proprio-only ones load under any layout
 (proprio and action are the same in layouts 1 and 2).
 The write is atomic (temp file + os.replace).

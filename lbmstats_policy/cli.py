@@ -122,8 +122,9 @@ def train(
     min_snr_gamma: Annotated[float, typer.Option(min=0.0, help="min-SNR loss weight cap (0: plain ε-MSE)")] = 5.0,
     parametrization: Annotated[str, typer.Option(help="x0 (ε̂ via an x̂0 head) or eps (direct ε̂)")] = "x0",
     normalizer: Annotated[Optional[str], typer.Option(
-        help="per-source (one normaliser per task) or station (one over all sources); default per-source, "
-             "or the --init checkpoint's")] = None,
+        help="per-source (one normaliser per task), station (one over all sources) or workspace (station, "
+             "with every object's position on one shared range per axis); default per-source, or the --init "
+             "checkpoint's")] = None,
 ) -> None:
     """Pretrain on many tasks, finetune (--init) on one, or train single-task from scratch."""
     try:

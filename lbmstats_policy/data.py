@@ -6,8 +6,8 @@ A sample at step t of an episode is
   action (horizon, 20): a_t .. a_{t+horizon-1} (after the end: the last action repeated = hold still)
 Each source (by default one per task) is normalised with its own parameters, fitted on its own
 windows ("per-source"), or every source with one station-wide normaliser fitted on the pooled
-windows of all sources ("station": the same normalised number means the same place in every
-task); a balanced sampler mixes sources by weight.
+windows of all sources ("station"; "workspace" also pools the object slots, see
+`fit_normalizers`); a balanced sampler mixes sources by weight.
 """
 
 from __future__ import annotations
@@ -26,6 +26,9 @@ from lbmstats.action_observation import (
     PROPRIO_ROT_SLICES,
     RIGHT_POS,
     RIGHT_ROT,
+    SLOT_DIM,
+    SLOT_POS,
+    SLOT_PRESENT,
     objects_passthrough_mask,
     rot6d_to_matrix,
     rot_mask,
@@ -247,16 +250,26 @@ def cut_windows(
     )
 
 
-def fit_normalizers(windows: Sequence[SourceWindows]) -> SourceNormalizers:
+def fit_normalizers(windows: Sequence[SourceWindows], *, pooled_objects: bool = False) -> SourceNormalizers:
     """One action and one state normaliser fitted on the pooled samples of `windows`.
 
     Rotation dims (rot6d) and object presence bits pass through untouched (see
     `lbmstats.action_observation.objects_passthrough_mask`).
 
+    With `pooled_objects` (the "workspace" mode) every object slot's x, y and z share one range per
+    axis and observation step: the 2nd and 98th percentiles of that coordinate over every slot and
+    sample in which the object is present (presence bit set). A normalised object coordinate then
+    means the same place for every object, an object absent from the fit data (a held-out task's)
+    included, and the zeros that pad absent slots do not widen the range of present ones (as they do
+    when each slot is fitted over all samples, which compresses e.g. the mug's x about 3-fold in a
+    nine-task fit). Absent slots map to a constant.
+
     Parameters
     ----------
     windows : sequence of SourceWindows
-        One source's windows ("per-source"), or all sources' ("station").
+        One source's windows ("per-source"), or all sources' ("station", "workspace").
+    pooled_objects : bool
+        Fit the object positions pooled over slots, on present objects only.
 
     Returns
     -------
@@ -269,10 +282,31 @@ def fit_normalizers(windows: Sequence[SourceWindows]) -> SourceNormalizers:
     s_mask = rot_mask(PROPRIO_DIM, PROPRIO_ROT_SLICES)
     if s_dim > PROPRIO_DIM:
         s_mask = np.concatenate([s_mask, objects_passthrough_mask(s_dim - PROPRIO_DIM)])
+    state_norm = Normalizer.fit(state, s_mask)
+    if pooled_objects and s_dim > PROPRIO_DIM:
+        _pool_object_positions(state_norm, state)
     return SourceNormalizers(
         action=Normalizer.fit(action, rot_mask(ACTION_DIM, ACTION_ROT_SLICES)),
-        state=Normalizer.fit(state, s_mask),
+        state=state_norm,
     )
+
+
+def _pool_object_positions(norm: Normalizer, state: np.ndarray) -> None:
+    """Set every object slot's position range in `norm` to the present objects' pooled percentiles (in place)."""
+    objects = state[:, :, PROPRIO_DIM:]
+    n_slots = objects.shape[2] // SLOT_DIM
+    slots = objects.reshape(objects.shape[0], objects.shape[1], n_slots, SLOT_DIM)
+    present = slots[..., SLOT_PRESENT] > 0.5  # (N, T, slots)
+    pos_dims = np.arange(SLOT_POS.start, SLOT_POS.stop)
+    for t in range(state.shape[1]):
+        for axis in pos_dims:
+            values = slots[:, t, :, axis][present[:, t, :]]
+            if values.size == 0:  # no object present at all: leave the (flat) fit as it is
+                continue
+            pooled = Normalizer.fit(values.reshape(-1, 1, 1))
+            cols = PROPRIO_DIM + np.arange(n_slots) * SLOT_DIM + axis
+            norm.lo[t, cols] = pooled.lo[0, 0]
+            norm.hi[t, cols] = pooled.hi[0, 0]
 
 
 def normalized_source(w: SourceWindows, normalizers: SourceNormalizers) -> SourceData:

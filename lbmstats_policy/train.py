@@ -57,19 +57,21 @@ class TrainConfig:
     low_motion_filter: bool = True
     weights: dict[str, float] = field(default_factory=dict)
     min_snr_gamma: float = 5.0  # per-sample ε-loss weight min(SNR_k, γ)/SNR_k (Hang et al. 2023); 0 = off
-    # "per-source": one normaliser per source (task); "station": one fitted on all sources pooled.
+    # "per-source": one normaliser per source (task); "station": one fitted on all sources pooled;
+    # "workspace": "station" with the object slots' positions pooled over present objects.
     # None: "per-source" from scratch, the init checkpoint's mode when finetuning.
     normalizer: str | None = None
 
 
-NORMALIZER_MODES = ("per-source", "station")
+NORMALIZER_MODES = ("per-source", "station", "workspace")
+SHARED_MODES = ("station", "workspace")  # one normaliser for every source, inherited by a finetune
 
 
 def normalizer_mode(tcfg: TrainConfig, init: Checkpoint | None) -> str:
     """The normaliser mode of a run: the requested one, else the init's (finetuning), else per-source.
 
-    A finetune keeps its init's mode (and, for "station", its normaliser: the pretrained weights
-    read numbers normalised by it).
+    A finetune keeps its init's mode (and, for "station" and "workspace", its normaliser: the
+    pretrained weights read numbers normalised by it).
 
     Parameters
     ----------
@@ -81,7 +83,7 @@ def normalizer_mode(tcfg: TrainConfig, init: Checkpoint | None) -> str:
     Returns
     -------
     str
-        "per-source" or "station".
+        "per-source", "station" or "workspace".
 
     Raises
     ------
@@ -204,9 +206,10 @@ def prepare_sources(
     reuse : mapping of str to SourceNormalizers or None
         per-source: normalisers of sources already in a checkpoint, kept instead of refitted.
     mode : str
-        "per-source" (each source fitted on its own windows) or "station" (one normaliser for all).
+        "per-source" (each source fitted on its own windows), "station" (one normaliser for all) or
+        "workspace" (one for all, object positions pooled over slots: `fit_normalizers`).
     station : SourceNormalizers or None
-        station: an init's station normaliser; without one, one fitted on all sources' windows pooled.
+        station, workspace: an init's normaliser; without one, one fitted on all sources' windows pooled.
 
     Returns
     -------
@@ -226,8 +229,8 @@ def prepare_sources(
         if got != cfg.state_dim:
             raise ValueError(f"source {name!r}: state has {got} dims but the model expects {cfg.state_dim}")
         windows.append(w)
-    if mode == "station":
-        shared = station if station is not None else fit_normalizers(windows)
+    if mode in SHARED_MODES:
+        shared = station if station is not None else fit_normalizers(windows, pooled_objects=mode == "workspace")
         if station is not None:
             for w in windows:
                 _warn_if_clipped(w, shared)  # type: ignore[arg-type]
@@ -241,8 +244,9 @@ CLIPPED_SHARE = 0.10  # a dimension clipped in more of the samples than this is 
 def clipped_dims(w: SourceWindows, normalizers: SourceNormalizers) -> dict[str, list[tuple[int, float]]]:
     """Dimensions of `w` that an inherited normaliser clips in more than CLIPPED_SHARE of the samples.
 
-    A finetune in station mode keeps its init's normaliser, fitted on the pretraining data; values
-    beyond its range are clipped at ±CLIP, so the policy cannot tell them apart.
+    A finetune in station or workspace mode keeps its init's normaliser, fitted on the pretraining
+    data; values beyond its range are clipped at ±CLIP, so the policy cannot tell them apart. A
+    dimension constant in `w` (e.g. an absent object's zero padding) is never reported.
 
     Parameters
     ----------
@@ -260,6 +264,7 @@ def clipped_dims(w: SourceWindows, normalizers: SourceNormalizers) -> dict[str, 
     out: dict[str, list[tuple[int, float]]] = {}
     for name, raw, norm in (("state", w.state, normalizers.state), ("action", w.action, normalizers.action)):
         share = norm.clipped(raw).mean(axis=(0, 1))
+        share[np.ptp(raw, axis=(0, 1)) == 0] = 0.0  # a constant (an absent object's padding) loses nothing
         out[name] = [(int(d), float(share[d])) for d in np.flatnonzero(share > CLIPPED_SHARE)]
     return out
 
@@ -340,7 +345,7 @@ def train(
         cfg = replace(init.config, num_inference_steps=cfg.num_inference_steps)
     by_source = group_by_task(episodes, tasks)
     mode = normalizer_mode(tcfg, init)
-    station = next(iter(init.normalizers.values())) if (init is not None and mode == "station") else None
+    station = next(iter(init.normalizers.values())) if (init is not None and mode in SHARED_MODES) else None
     sources = prepare_sources(by_source, cfg, tcfg, mode=mode, station=station)
     text = text or TextEncoder(init.lang_cache if init else None)
     instr = sorted({s for src in sources for s in src.instructions})

@@ -299,3 +299,78 @@ def test_a_finetune_is_told_when_the_inherited_normaliser_clips_its_data() -> No
     assert got["state"][0][1] == pytest.approx(float((y > 1.5).mean()))
     with pytest.warns(UserWarning, match=r"1 state dimension\(s\) lie outside the init's station normaliser"):
         prepare_sources({"reach_0": eps}, cfg, tcfg, mode="station", station=narrow)
+
+
+def _slot_windows(name: str, slots: dict[int, np.ndarray], n: int, n_slots: int = 4):
+    """Raw windows (n, 2 obs steps) of a proprio of zeros and `n_slots` object slots; slot i present in
+    the samples where slots[i] (n, 3) is not NaN, its xyz there, zero padding elsewhere."""
+    from lbmstats.action_observation import PROPRIO_DIM, SLOT_DIM, SLOT_PRESENT
+    from lbmstats_policy.data import SourceWindows
+
+    state = np.zeros((n, 2, PROPRIO_DIM + n_slots * SLOT_DIM), np.float32)
+    for i, xyz in slots.items():
+        here = ~np.isnan(xyz[:, 0])
+        base = PROPRIO_DIM + i * SLOT_DIM
+        state[here, :, base:base + 3] = xyz[here, None, :]
+        state[here, :, base + 3] = 1.0  # a valid rot6d: first column (1, 0, 0), second (0, 1, 0)
+        state[here, :, base + 7] = 1.0
+        state[here, :, base + SLOT_PRESENT] = 1.0
+    action = np.random.default_rng(0).normal(size=(n, 4, 20)).astype(np.float32)
+    return SourceWindows(name=name, state=state, action=action, lang_idx=np.zeros(n, int), frame_idx=np.zeros(n, int),
+                         frames=None, instructions=["x"], n_episodes=1)
+
+
+def test_workspace_normalizer_fits_object_positions_on_present_objects_pooled_over_slots() -> None:
+    """'workspace': every slot's x, y, z share one range per axis, the 2nd-98th percentiles of that
+    coordinate over the present objects of all slots (np.percentile on the masked values); the
+    zero padding of absent slots does not enter, as it does per slot under 'station'."""
+    from lbmstats.action_observation import PROPRIO_DIM, SLOT_DIM
+    from lbmstats_policy.data import fit_normalizers
+
+    rng = np.random.default_rng(3)
+    n = 400
+    mug = rng.uniform([0.38, -0.2, 0.04], [0.57, 0.2, 0.16], size=(n, 3))
+    mug[n // 2:] = np.nan  # the mug's scene is half of the data; the other half has the apple
+    apple = rng.uniform([0.30, -0.4, 0.02], [0.62, 0.1, 0.10], size=(n, 3))
+    apple[:n // 2] = np.nan
+    w = _slot_windows("pooled", {0: mug, 2: apple}, n)
+    sta = fit_normalizers([w]).state
+    ws = fit_normalizers([w], pooled_objects=True).state
+    mug_x = PROPRIO_DIM + 0
+    assert sta.lo[0, mug_x] == pytest.approx(0.0)  # per slot: the padding's zeros widen the mug's range
+    both = np.concatenate([mug[:n // 2], apple[n // 2:]])  # every present object's xyz
+    for axis in range(3):
+        lo, hi = np.percentile(both[:, axis], [2, 98])
+        for slot in range(4):  # absent everywhere (slots 1, 3) included: the same place, the same number
+            col = PROPRIO_DIM + slot * SLOT_DIM + axis
+            assert ws.lo[:, col] == pytest.approx([lo, lo]) and ws.hi[:, col] == pytest.approx([hi, hi])
+    # one raw position in two slots: one normalised value
+    x = np.zeros((1, 2, w.state.shape[2]), np.float32)
+    x[..., PROPRIO_DIM:PROPRIO_DIM + 3] = x[..., PROPRIO_DIM + 3 * SLOT_DIM:PROPRIO_DIM + 3 * SLOT_DIM + 3] = 0.5
+    y = ws.normalize(x)
+    np.testing.assert_array_equal(y[..., PROPRIO_DIM:PROPRIO_DIM + 3],
+                                  y[..., PROPRIO_DIM + 3 * SLOT_DIM:PROPRIO_DIM + 3 * SLOT_DIM + 3])
+    # proprio, rot6d, presence and actions are fitted as under 'station'
+    keep = np.ones(w.state.shape[2], bool)
+    for slot in range(4):
+        keep[PROPRIO_DIM + slot * SLOT_DIM:PROPRIO_DIM + slot * SLOT_DIM + 3] = False
+    np.testing.assert_array_equal(ws.lo[:, keep], sta.lo[:, keep])
+    np.testing.assert_array_equal(fit_normalizers([w], pooled_objects=True).action.hi, fit_normalizers([w]).action.hi)
+
+
+def test_workspace_mode_is_inherited_by_a_finetune_and_constant_padding_is_not_reported_clipped() -> None:
+    from lbmstats_policy.checkpoint import Checkpoint
+    from lbmstats_policy.data import fit_normalizers
+    from lbmstats_policy.train import clipped_dims, normalizer_mode
+
+    init = Checkpoint(config=_tiny_cfg(), model_state={}, normalizers={}, info={"normalizer": "workspace"})
+    assert normalizer_mode(TrainConfig(), init) == "workspace"
+    with pytest.raises(ValueError, match="uses the workspace normaliser"):
+        normalizer_mode(TrainConfig(normalizer="station"), init)
+    rng = np.random.default_rng(4)
+    pre = _slot_windows("pre", {0: rng.uniform([0.4, -0.2, 0.0], [0.6, 0.2, 0.1], size=(200, 3))}, 200)
+    # the finetune's scene has slot 1 only: slot 0 is absent (zeros, mapped beyond ±1.5 by the x range)
+    target = _slot_windows("target", {1: rng.uniform([0.45, -0.1, 0.0], [0.55, 0.1, 0.1], size=(200, 3))}, 200)
+    norms = fit_normalizers([pre], pooled_objects=True)
+    assert norms.state.clipped(target.state).any()  # the padding is clipped ...
+    assert clipped_dims(target, norms)["state"] == []  # ... but it is constant: nothing to tell apart
