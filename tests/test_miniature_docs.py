@@ -109,3 +109,62 @@ def test_second_training_seed_counts_are_the_table() -> None:
     v2_seeds = pd.read_parquet(DOCS / "miniature" / "v2" / "mug_on_coaster_rollouts.parquet")
     v2_seeds = v2_seeds[v2_seeds["condition"] == "nominal"].drop_duplicates("trial").set_index("trial")["seed"]
     assert (s.set_index("trial")["seed"].groupby(level=0).first() == v2_seeds).all()
+
+
+V3_SECTION = "**`mug_on_coaster` under v3, measured 2026-12-17**"
+
+
+def _v3_section() -> str:
+    doc = _doc()
+    start = doc.index(V3_SECTION)
+    return doc[start:doc.index("### ", start)]
+
+
+def test_v3_success_counts_are_the_table_and_the_reused_single_task_rows_are_v2s() -> None:
+    v3 = _successes("v3/mug_on_coaster_rollouts.parquet")
+    v2 = _successes("v2/mug_on_coaster_rollouts.parquet")
+    phrase = (f"finetuned {_counts(v3, 'finetuned')} of 100 at 10 / 25 / 50 / 100 % (v2: {_counts(v2, 'finetuned')}); "
+              f"single-task {_counts(v3, 'single_task')} (v2's checkpoints)")
+    assert phrase in _v3_section(), f"miniature.md does not quote v3's nominal successes: {phrase!r}"
+    key = ["policy", "condition", "trial"]
+    a, b = (pd.read_parquet(DOCS / "miniature" / v / "mug_on_coaster_rollouts.parquet") for v in ("v2", "v3"))
+    a, b = (d[d["policy"].str.startswith("single_task")].sort_values(key).reset_index(drop=True) for d in (a, b))
+    for col in ("seed", "success", "task_completion"):
+        assert (a[col] == b[col]).all(), f"v3's single-task {col} differs from v2's"
+
+
+def test_v3_welch_p_values_are_the_compare_output() -> None:
+    text = re.sub(r"\s+", " ", (DOCS / "miniature" / "v3" / "compare_by_fraction.txt").read_text())
+    p = {}
+    head = r"task completion · domain=sim, condition=nominal, data_fraction=([\d.]+), task=mug_on_coaster\b"
+    for m in re.finditer(head, text):
+        w = re.compile(r"\(welch, α=0\.05; p=([0-9.e+-]+)\)").search(text, m.end())
+        assert w is not None
+        p[float(m.group(1))] = float(w.group(1))
+    m = re.search(r"single-task better at 25, 50 and 100 % \(p = ([^,]+), ([^,]+), ([^)]+)\), "
+                  r"undecided at 10 % \(p = ([\d.]+)\)", _v3_section())
+    assert m is not None and sorted(p) == [0.1, 0.25, 0.5, 1.0]
+    for q, actual in zip((float(x) for x in m.groups()), [p[0.25], p[0.5], p[1.0], p[0.1]]):
+        assert q == pytest.approx(actual, rel=0.03)
+
+
+def test_v3_lbm_table_is_both_lbm_checks_on_the_same_trials() -> None:
+    v2, v3 = (pd.read_parquet(DOCS / "miniature" / v / "lbm_pretraining_tasks.parquet") for v in ("v2", "v3"))
+    assert set(v3["policy"]) == {"lbm"} and set(v3["condition"]) == {"nominal"}
+    key = ["task", "trial"]
+    assert (v2.sort_values(key)["seed"].to_numpy() == v3.sort_values(key)["seed"].to_numpy()).all()
+    n2, n3 = (d.groupby("task")["success"].agg(["sum", "size"]) for d in (v2, v3))
+    assert (n3["size"] == 20).all() and len(n3) == 9
+    section = _v3_section()
+    for task in n3.index:
+        assert f"| `{task}` | {int(n2.loc[task, 'sum'])} | {int(n3.loc[task, 'sum'])} |" in section, task
+    assert f"{int(n3['sum'].sum())} of 180 (v2: {int(n2['sum'].sum())})" in section
+
+
+def test_v3_lbm_against_single_task_on_a_pretraining_task_is_the_tables() -> None:
+    lbm = pd.read_parquet(DOCS / "miniature" / "v3" / "lbm_pretraining_tasks.parquet")
+    lbm = lbm[lbm["task"] == "mug_on_plate"].sort_values("trial")
+    st = pd.read_parquet(DOCS / "miniature" / "v3" / "single_task_mug_on_plate.parquet").sort_values("trial")
+    assert len(st) == 20 and (st["seed"].to_numpy() == lbm["seed"].to_numpy()).all()  # the same trials
+    doc = re.sub(r"\s+", " ", _doc())
+    assert f"LBM {int(lbm['success'].sum())}/20, single-task {int(st['success'].sum())}/20" in doc
