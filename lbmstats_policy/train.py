@@ -23,6 +23,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import torch
 
+from lbmstats.action_observation import PROPRIO_DIM, SLOT_DIM, SLOT_PRESENT
+
 from .checkpoint import Checkpoint, SourceNormalizers
 from .config import PolicyConfig
 from .data import (
@@ -245,8 +247,8 @@ def clipped_dims(w: SourceWindows, normalizers: SourceNormalizers) -> dict[str, 
     """Dimensions of `w` that an inherited normaliser clips in more than CLIPPED_SHARE of the samples.
 
     A finetune in station or workspace mode keeps its init's normaliser, fitted on the pretraining
-    data; values beyond its range are clipped at ±CLIP, so the policy cannot tell them apart. A
-    dimension constant in `w` (e.g. an absent object's zero padding) is never reported.
+    data; values beyond its range are clipped at ±CLIP, so the policy cannot tell them apart. The
+    slots of objects absent from every sample of `w` (zero padding) are never reported.
 
     Parameters
     ----------
@@ -264,8 +266,20 @@ def clipped_dims(w: SourceWindows, normalizers: SourceNormalizers) -> dict[str, 
     out: dict[str, list[tuple[int, float]]] = {}
     for name, raw, norm in (("state", w.state, normalizers.state), ("action", w.action, normalizers.action)):
         share = norm.clipped(raw).mean(axis=(0, 1))
-        share[np.ptp(raw, axis=(0, 1)) == 0] = 0.0  # a constant (an absent object's padding) loses nothing
+        if name == "state":
+            share[_absent_object_dims(raw)] = 0.0  # an absent object's padding carries nothing to lose
         out[name] = [(int(d), float(share[d])) for d in np.flatnonzero(share > CLIPPED_SHARE)]
+    return out
+
+
+def _absent_object_dims(state: np.ndarray) -> np.ndarray:
+    """(S,) bool: the dimensions of object slots whose presence bit is 0 in every sample and step."""
+    out = np.zeros(state.shape[-1], dtype=bool)
+    if (state.shape[-1] - PROPRIO_DIM) % SLOT_DIM:  # not slots of this layout: nothing is known absent
+        return out
+    for base in range(PROPRIO_DIM, state.shape[-1] - SLOT_DIM + 1, SLOT_DIM):
+        if not (state[..., base + SLOT_PRESENT] > 0.5).any():
+            out[base:base + SLOT_DIM] = True
     return out
 
 

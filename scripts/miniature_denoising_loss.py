@@ -2,12 +2,17 @@
 
 Usage: python scripts/miniature_denoising_loss.py TRAIN_DEMOS HELDOUT_DEMOS CKPT [CKPT ...]
 
-For each checkpoint, the training objective (the noise-prediction error, min-SNR weighted as in
-`lbmstats_policy.train`) on up to 2048 windows of each demonstration file, each checkpoint
-normalising with its own normaliser as at evaluation. The windows, noise and diffusion timesteps
-are drawn once from seed 0 and are the same for every checkpoint, so the numbers compare. It
-measures how well a policy predicts the expert's next actions on the expert's own states
-(open loop); a rollout's success (closed loop) is what the campaign measures. Descriptive, no test.
+For each checkpoint, on up to 2048 windows of each demonstration file (each checkpoint normalising
+with its own normaliser, as at evaluation; windows, noise and diffusion timesteps drawn from seed 0,
+the same for every checkpoint):
+* the training objective, the noise-prediction error min-SNR weighted as in `lbmstats_policy.train`.
+  It is in the checkpoint's normalised action units, so it compares only checkpoints that share a
+  normaliser (e.g. two LBMs fitted on the same data), not an LBM with a single-task policy;
+* the error of the predicted clean action chunk x̂0 in metres: the end effectors' positions
+  (both arms, all 16 chunk steps) un-normalised, RMS, at the 10 least noisy of the 100 diffusion
+  timesteps (where sampling ends). This one compares across normalisers.
+Both measure how well a policy predicts the expert's next actions on the expert's own states (open
+loop); a rollout's success (closed loop) is what the campaign measures. Descriptive, no test.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from lbmstats.action_observation import LEFT_POS, RIGHT_POS  # noqa: E402
 from lbmstats_policy.checkpoint import Checkpoint, load_checkpoint  # noqa: E402
 from lbmstats_policy.data import cut_windows, normalized_source  # noqa: E402
 from lbmstats_policy.model import DiTNoisePredictor  # noqa: E402
@@ -27,10 +33,12 @@ from lbmstats_policy.schedule import NoiseSchedule  # noqa: E402
 from lbmstats_sim.demos import read_episodes  # noqa: E402
 
 WINDOWS, REPEATS, MIN_SNR_GAMMA = 2048, 4, 5.0
+LOW_NOISE_STEPS = 10  # x̂0 error measured at diffusion timesteps 0..9
 
 
-def denoising_loss(ck: Checkpoint, demos: str, seed: int = 0) -> tuple[float, int]:
-    """Mean min-SNR-weighted noise-prediction error of `ck` on windows of `demos`, and the windows there are.
+def denoising_loss(ck: Checkpoint, demos: str, seed: int = 0) -> tuple[float, float, int]:
+    """Mean min-SNR-weighted noise-prediction error of `ck` on windows of `demos`, the RMS x̂0 error of the
+    end-effector positions in metres at low noise, and the number of windows in the file.
 
     Parameters
     ----------
@@ -43,8 +51,8 @@ def denoising_loss(ck: Checkpoint, demos: str, seed: int = 0) -> tuple[float, in
 
     Returns
     -------
-    tuple of float and int
-        The loss (REPEATS noise draws averaged) and the number of windows in the file.
+    tuple of float, float and int
+        The loss (REPEATS noise draws averaged), the x̂0 position error (m) and the windows.
     """
     cfg = ck.config
     if cfg.cameras:
@@ -67,23 +75,32 @@ def denoising_loss(ck: Checkpoint, demos: str, seed: int = 0) -> tuple[float, in
     sched = NoiseSchedule(cfg.num_train_steps)
     ab = sched.alphas_cumprod.float()
     weight = torch.clamp(ab / (1 - ab), max=MIN_SNR_GAMMA) / (ab / (1 - ab))
-    losses = []
+    act_norm = ck.normalizers.get(eps[0].task, norm).action
+    half_range = torch.as_tensor((act_norm.hi - act_norm.lo) / 2.0, dtype=torch.float32)  # raw units per normalised
+    pos = np.r_[LEFT_POS, RIGHT_POS]
+    losses, sq_err = [], []
     with torch.no_grad():
         for _ in range(REPEATS):
             noise = torch.randn(x0.shape, generator=gen)
             k = torch.randint(0, cfg.num_train_steps, (x0.shape[0],), generator=gen)
             per = (model(sched.add_noise(x0, noise, k), k, obs) - noise).pow(2).mean(dim=(1, 2))
             losses.append(float((per * weight[k]).mean()))
-    return float(np.mean(losses)), len(src)
+            k = torch.randint(0, LOW_NOISE_STEPS, (x0.shape[0],), generator=gen)
+            x_t = sched.add_noise(x0, noise, k)
+            a = ab[k].view(-1, 1, 1)
+            x0_hat = (x_t - torch.sqrt(1 - a) * model(x_t, k, obs)) / torch.sqrt(a)
+            err = (x0_hat - x0) * half_range  # affine map: a normalised error times the half range is metres
+            sq_err.append(err[..., pos].pow(2).mean().item())
+    return float(np.mean(losses)), float(np.sqrt(np.mean(sq_err))), len(src)
 
 
 def main(train_demos: str, heldout_demos: str, ckpts: list[str]) -> None:
     torch.set_num_threads(1)
-    print("checkpoint | training demos | held-out demos (denoising loss; windows)")
+    print("checkpoint | training demos: loss, x̂0 position RMS (mm), windows | held-out demos: the same")
     for path in ckpts:
         ck = load_checkpoint(path)
-        (lt, nt), (lh, nh) = denoising_loss(ck, train_demos), denoising_loss(ck, heldout_demos)
-        print(f"{path} | {lt:.5f} ({nt}) | {lh:.5f} ({nh})")
+        (lt, et, nt), (lh, eh, nh) = denoising_loss(ck, train_demos), denoising_loss(ck, heldout_demos)
+        print(f"{path} | {lt:.5f}, {et * 1000:.1f} mm, {nt} | {lh:.5f}, {eh * 1000:.1f} mm, {nh}")
 
 
 if __name__ == "__main__":

@@ -168,3 +168,18 @@ def test_v3_lbm_against_single_task_on_a_pretraining_task_is_the_tables() -> Non
     assert len(st) == 20 and (st["seed"].to_numpy() == lbm["seed"].to_numpy()).all()  # the same trials
     doc = re.sub(r"\s+", " ", _doc())
     assert f"LBM {int(lbm['success'].sum())}/20, single-task {int(st['success'].sum())}/20" in doc
+
+
+def test_v3_against_v2_finetuned_p_values_are_the_compare_output() -> None:
+    text = re.sub(r"\s+", " ", (DOCS / "miniature" / "v3" / "compare_finetuned_v2_v3.txt").read_text())
+    p = {}
+    head = r"task completion · domain=sim, condition=nominal, data_fraction=([\d.]+), task=mug_on_coaster\b"
+    for m in re.finditer(head, text):
+        w = re.compile(r"v2_finetuned_\d+ (\S) v3_finetuned_\d+ \(welch, α=0\.05; p=([0-9.e+-]+)\)").search(text, m.end())
+        assert w is not None
+        p[float(m.group(1))] = (w.group(1), float(w.group(2)))
+    assert sorted(p) == [0.1, 0.25, 0.5, 1.0]
+    assert [p[f][0] for f in (0.5, 1.0)] == [">", ">"] and [p[f][0] for f in (0.1, 0.25)] == ["~", "~"]
+    q = float(re.search(r"lower under v3 at 50 and 100 % \(Welch p = ([\d.]+) each", _v3_section()).group(1))
+    for f in (0.5, 1.0):
+        assert q == pytest.approx(p[f][1], rel=0.03)

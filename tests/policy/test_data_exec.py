@@ -302,19 +302,20 @@ def test_a_finetune_is_told_when_the_inherited_normaliser_clips_its_data() -> No
 
 
 def _slot_windows(name: str, slots: dict[int, np.ndarray], n: int, n_slots: int = 4):
-    """Raw windows (n, 2 obs steps) of a proprio of zeros and `n_slots` object slots; slot i present in
-    the samples where slots[i] (n, 3) is not NaN, its xyz there, zero padding elsewhere."""
+    """Raw windows (n samples, 2 observation steps) of a proprio of zeros and `n_slots` object slots;
+    slot i is present at the (sample, step)s where slots[i] (n, 2, 3) is not NaN, with that xyz, and
+    zero-padded elsewhere. An (n, 3) array means the same position at both steps."""
     from lbmstats.action_observation import PROPRIO_DIM, SLOT_DIM, SLOT_PRESENT
     from lbmstats_policy.data import SourceWindows
 
     state = np.zeros((n, 2, PROPRIO_DIM + n_slots * SLOT_DIM), np.float32)
     for i, xyz in slots.items():
-        here = ~np.isnan(xyz[:, 0])
+        xyz = np.broadcast_to(xyz[:, None, :], (n, 2, 3)) if xyz.ndim == 2 else xyz
+        here = ~np.isnan(xyz[..., 0])  # (n, 2)
         base = PROPRIO_DIM + i * SLOT_DIM
-        state[here, :, base:base + 3] = xyz[here, None, :]
-        state[here, :, base + 3] = 1.0  # a valid rot6d: first column (1, 0, 0), second (0, 1, 0)
-        state[here, :, base + 7] = 1.0
-        state[here, :, base + SLOT_PRESENT] = 1.0
+        state[..., base:base + 3] = np.where(here[..., None], np.nan_to_num(xyz), 0.0)
+        state[..., base + 3] = state[..., base + 7] = here  # a valid rot6d: columns (1, 0, 0), (0, 1, 0)
+        state[..., base + SLOT_PRESENT] = here
     action = np.random.default_rng(0).normal(size=(n, 4, 20)).astype(np.float32)
     return SourceWindows(name=name, state=state, action=action, lang_idx=np.zeros(n, int), frame_idx=np.zeros(n, int),
                          frames=None, instructions=["x"], n_episodes=1)
@@ -333,17 +334,25 @@ def test_workspace_normalizer_fits_object_positions_on_present_objects_pooled_ov
     mug[n // 2:] = np.nan  # the mug's scene is half of the data; the other half has the apple
     apple = rng.uniform([0.30, -0.4, 0.02], [0.62, 0.1, 0.10], size=(n, 3))
     apple[:n // 2] = np.nan
-    w = _slot_windows("pooled", {0: mug, 2: apple}, n)
+    # the two observation steps differ: at step 1 the mug has moved by 0.1 m in x and the apple is
+    # absent from a further quarter of the samples, so a fit that mixed the steps would be caught
+    mug2 = np.stack([mug, mug + [0.1, 0.0, 0.0]], axis=1)
+    apple2 = np.stack([apple, apple], axis=1)
+    apple2[n // 2:3 * n // 4, 1] = np.nan
+    w = _slot_windows("pooled", {0: mug2, 2: apple2}, n)
     sta = fit_normalizers([w]).state
     ws = fit_normalizers([w], pooled_objects=True).state
     mug_x = PROPRIO_DIM + 0
     assert sta.lo[0, mug_x] == pytest.approx(0.0)  # per slot: the padding's zeros widen the mug's range
-    both = np.concatenate([mug[:n // 2], apple[n // 2:]])  # every present object's xyz
-    for axis in range(3):
-        lo, hi = np.percentile(both[:, axis], [2, 98])
-        for slot in range(4):  # absent everywhere (slots 1, 3) included: the same place, the same number
-            col = PROPRIO_DIM + slot * SLOT_DIM + axis
-            assert ws.lo[:, col] == pytest.approx([lo, lo]) and ws.hi[:, col] == pytest.approx([hi, hi])
+    for step in range(2):
+        present = [mug2[:, step][~np.isnan(mug2[:, step, 0])], apple2[:, step][~np.isnan(apple2[:, step, 0])]]
+        both = np.concatenate(present)  # every present object's xyz at this step
+        for axis in range(3):
+            lo, hi = np.percentile(both[:, axis], [2, 98])
+            for slot in range(4):  # absent everywhere (slots 1, 3) included: the same place, the same number
+                col = PROPRIO_DIM + slot * SLOT_DIM + axis
+                assert ws.lo[step, col] == pytest.approx(lo) and ws.hi[step, col] == pytest.approx(hi)
+    assert ws.hi[1, mug_x] > ws.hi[0, mug_x] + 0.02  # the steps were fitted apart
     # one raw position in two slots: one normalised value
     x = np.zeros((1, 2, w.state.shape[2]), np.float32)
     x[..., PROPRIO_DIM:PROPRIO_DIM + 3] = x[..., PROPRIO_DIM + 3 * SLOT_DIM:PROPRIO_DIM + 3 * SLOT_DIM + 3] = 0.5
@@ -373,4 +382,9 @@ def test_workspace_mode_is_inherited_by_a_finetune_and_constant_padding_is_not_r
     target = _slot_windows("target", {1: rng.uniform([0.45, -0.1, 0.0], [0.55, 0.1, 0.1], size=(200, 3))}, 200)
     norms = fit_normalizers([pre], pooled_objects=True)
     assert norms.state.clipped(target.state).any()  # the padding is clipped ...
-    assert clipped_dims(target, norms)["state"] == []  # ... but it is constant: nothing to tell apart
+    assert clipped_dims(target, norms)["state"] == []  # ... but the object is absent: nothing to tell apart
+    # a present object at one fixed place beyond the range is reported (constant, but present)
+    from lbmstats.action_observation import PROPRIO_DIM, SLOT_DIM
+
+    fixed = _slot_windows("fixed", {1: np.tile([0.9, 0.0, 0.05], (200, 1))}, 200)
+    assert [d for d, _ in clipped_dims(fixed, norms)["state"]] == [PROPRIO_DIM + SLOT_DIM]
