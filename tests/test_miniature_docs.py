@@ -61,16 +61,22 @@ def _v2_section(task: str) -> str:
     return doc[start:min(ends)]
 
 
-def _welch_p(task: str, condition: str = "nominal") -> dict[float, float]:
-    """Data fraction -> Welch p of finetuned against single-task, read off compare_by_fraction.txt."""
-    text = re.sub(r"\s+", " ", (DOCS / "miniature" / "v2" / "compare_by_fraction.txt").read_text())
+def _welch(table: str, task: str, condition: str = "nominal") -> dict[float, tuple[str, float]]:
+    """Data fraction -> (decision symbol, Welch p) of the pair in each fraction's task-completion
+    group of a `compare --by domain,condition,data_fraction` text output under docs/miniature/."""
+    text = re.sub(r"\s+", " ", (DOCS / "miniature" / table).read_text())
     out = {}
     head = rf"task completion · domain=sim, condition={condition}, data_fraction=([\d.]+), task={task}\b"
     for m in re.finditer(head, text):
-        w = re.compile(r"\(welch, α=0\.05; p=([0-9.e+-]+)\)").search(text, m.end())
+        w = re.compile(r"\S+ ([<>~]) \S+ \(welch, α=0\.05; p=([0-9.e+-]+)\)").search(text, m.end())
         assert w is not None
-        out[float(m.group(1))] = float(w.group(1))
+        out[float(m.group(1))] = (w.group(1), float(w.group(2)))
     return out
+
+
+def _welch_p(task: str, condition: str = "nominal") -> dict[float, float]:
+    """Data fraction -> Welch p of finetuned against single-task in v2's compare_by_fraction.txt."""
+    return {f: p for f, (_, p) in _welch("v2/compare_by_fraction.txt", task, condition).items()}
 
 
 @pytest.mark.parametrize("task", list(V2_SECTIONS))
@@ -134,13 +140,7 @@ def test_v3_success_counts_are_the_table_and_the_reused_single_task_rows_are_v2s
 
 
 def test_v3_welch_p_values_are_the_compare_output() -> None:
-    text = re.sub(r"\s+", " ", (DOCS / "miniature" / "v3" / "compare_by_fraction.txt").read_text())
-    p = {}
-    head = r"task completion · domain=sim, condition=nominal, data_fraction=([\d.]+), task=mug_on_coaster\b"
-    for m in re.finditer(head, text):
-        w = re.compile(r"\(welch, α=0\.05; p=([0-9.e+-]+)\)").search(text, m.end())
-        assert w is not None
-        p[float(m.group(1))] = float(w.group(1))
+    p = {f: q for f, (_, q) in _welch("v3/compare_by_fraction.txt", "mug_on_coaster").items()}
     m = re.search(r"single-task better at 25, 50 and 100 % \(p = ([^,]+), ([^,]+), ([^)]+)\), "
                   r"undecided at 10 % \(p = ([\d.]+)\)", _v3_section())
     assert m is not None and sorted(p) == [0.1, 0.25, 0.5, 1.0]
@@ -171,13 +171,7 @@ def test_v3_lbm_against_single_task_on_a_pretraining_task_is_the_tables() -> Non
 
 
 def test_v3_against_v2_finetuned_p_values_are_the_compare_output() -> None:
-    text = re.sub(r"\s+", " ", (DOCS / "miniature" / "v3" / "compare_finetuned_v2_v3.txt").read_text())
-    p = {}
-    head = r"task completion · domain=sim, condition=nominal, data_fraction=([\d.]+), task=mug_on_coaster\b"
-    for m in re.finditer(head, text):
-        w = re.compile(r"v2_finetuned_\d+ (\S) v3_finetuned_\d+ \(welch, α=0\.05; p=([0-9.e+-]+)\)").search(text, m.end())
-        assert w is not None
-        p[float(m.group(1))] = (w.group(1), float(w.group(2)))
+    p = _welch("v3/compare_finetuned_v2_v3.txt", "mug_on_coaster")
     assert sorted(p) == [0.1, 0.25, 0.5, 1.0]
     assert [p[f][0] for f in (0.5, 1.0)] == [">", ">"] and [p[f][0] for f in (0.1, 0.25)] == ["~", "~"]
     q = float(re.search(r"lower under v3 at 50 and 100 % \(Welch p = ([\d.]+) each", _v3_section()).group(1))
