@@ -383,7 +383,7 @@ def main(argv: list[str] | None = None) -> None:
     SystemExit
         Always, with the exit code: 0 success, 1 abort, 2 user or usage error, 130 interrupted.
     """
-    from lbmstats.entry import error_line, run_typer
+    from lbmstats.entry import error_line, forget_handled_interrupt, run_typer
 
     try:
         _register_plugins()
@@ -395,6 +395,7 @@ def main(argv: list[str] | None = None) -> None:
         typer.echo("lbmstats: aborted", err=True)
         raise SystemExit(1) from None
     except KeyboardInterrupt:
+        forget_handled_interrupt()
         typer.echo("lbmstats: interrupted", err=True)
         raise SystemExit(130) from None
     except typer.TyperException as e:  # click's usage errors: bad option value, missing argument, ...

@@ -3,7 +3,11 @@
 - SIGINT: a program started in the background by a non-interactive shell (`lbmstats compare … &`
   in a script) inherits SIGINT as *ignored*, and Python then never raises KeyboardInterrupt.
   `run_typer` restores Python's handler, so Ctrl-C / `kill -INT` always quits, with one
-  "<prog>: interrupted" line and exit code 130.
+  "<prog>: interrupted" line and exit code 130. CPython 3.11 marks a KeyboardInterrupt as
+  unhandled when it leaves code run by exec() of a string (scipy does that while importing), even
+  when we catch it later, and then (run as `python -m …`) ends the process by SIGINT instead of
+  with our exit code;
+  `forget_handled_interrupt` clears that mark.
 - A user error (lbmstats.errors.UserError, the one base class of every error a person can fix,
   in all three CLIs) is printed as one line "<prog>: error: …" (`error_line`), exit code 2.
 - Warnings (ours and those of pandas, numpy, ...) are printed as one line "<prog>: warning: …".
@@ -91,6 +95,25 @@ def restore_sigint() -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+def forget_handled_interrupt() -> None:
+    """Tell CPython that the KeyboardInterrupt it saw leave an exec() was handled after all.
+
+    Without this, an interrupt that arrives while a library runs exec("…") (scipy's array-API
+    shim does, at import) sets the interpreter's "unhandled KeyboardInterrupt" flag, and at exit
+    the process kills itself with SIGINT instead of exiting with 130. A shell shows $? = 130 either
+    way; a parent process sees returncode -2. The flag is a C global of CPython 3.11
+    (`_Py_UnhandledKeyboardInterrupt`); where it is not exported (other versions, other
+    interpreters) this does nothing.
+    """
+    try:
+        import ctypes
+
+        flag = ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt")
+    except (ImportError, AttributeError, ValueError, OSError):
+        return
+    flag.value = 0
+
+
 def one_line_warnings(prog: str) -> None:
     """Show every warning as one line on stderr: '<prog>: warning: <first line of the message>'.
 
@@ -142,5 +165,6 @@ def run_typer(app: Any, argv: Sequence[str] | None, prog: str) -> int:
     finally:
         warnings.showwarning = before  # in-process callers (tests) get their own hook back
     if code == INTERRUPTED_EXIT:
+        forget_handled_interrupt()
         sys.stderr.write(f"{prog}: interrupted\n")
     return code if isinstance(code, int) else 0

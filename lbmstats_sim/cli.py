@@ -297,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
     int
         The exit code: 0, 1 when aborted, 2 for bad input, 130 when interrupted.
     """
-    from lbmstats.entry import error_line, run_typer
+    from lbmstats.entry import error_line, forget_handled_interrupt, run_typer
 
     try:
         return run_typer(app, argv, "lbmstats-sim")
@@ -310,6 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         typer.echo("aborted", err=True)
         return 1
     except KeyboardInterrupt:
+        forget_handled_interrupt()
         typer.echo("lbmstats-sim: interrupted", err=True)
         return 130
     except Exception as e:

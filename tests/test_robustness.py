@@ -464,6 +464,38 @@ def test_sigint_quits_a_background_compare(tmp_path):
     assert p.returncode == 130 and err.strip().splitlines() == ["lbmstats: interrupted"], (p.returncode, err)
 
 
+_INTERRUPT_IN_EXEC = """
+import os, signal, sys, time
+import typer
+from lbmstats.entry import run_typer
+app = typer.Typer()
+
+@app.command()
+def slow() -> None:
+    # as scipy's import does: code run by exec() of a string, here interrupted inside it
+    exec("os.kill(os.getpid(), signal.SIGINT); time.sleep(5)")
+
+@app.command()
+def other() -> None:
+    pass
+
+raise SystemExit(run_typer(app, ["slow"], "lbmstats"))
+"""
+
+
+def test_an_interrupt_inside_exec_still_exits_with_130(tmp_path):
+    """CPython 3.11 flags a KeyboardInterrupt leaving exec("…") as unhandled and, run with -m (as
+    `python -m lbmstats.cli`), ends the process by SIGINT (returncode -2) although we caught it:
+    the exit code must still be 130."""
+    (tmp_path / "interrupt_in_exec.py").write_text(_INTERRUPT_IN_EXEC)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+                                                        str(tmp_path)]))
+    p = subprocess.run([sys.executable, "-m", "interrupt_in_exec"], env=env, capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 130 and p.stderr.strip().splitlines() == ["lbmstats: interrupted"], (
+        p.returncode, p.stderr)
+
+
 @pytest.mark.parametrize("entry", ["lbmstats", "lbmstats-sim", "lbmstats-policy"])
 def test_every_entry_point_restores_sigint_and_reports_interrupts(entry, monkeypatch, capsys):
     import typer
