@@ -45,3 +45,42 @@ def test_closest_approach_is_the_nearer_arm_at_its_nearest_step() -> None:
     proprio[:, 9:12] = [(0.5, -0.3, 0.2), (0.5, -0.2, 0.05), (0.5, -0.05, 0.05)]  # right
     objects = np.stack([_objects({"mug": (0.5, 0.0, 0.05)})] * 3)
     assert mod.closest_approach(proprio, objects, "mug") == pytest.approx(0.05)  # right arm, last step
+
+
+def _tables():
+    import warnings
+
+    from lbmstats.schema import read_rollouts
+
+    docs = SCRIPTS.parent / "docs" / "miniature"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return (read_rollouts(docs / "v3" / "mug_on_coaster_rollouts.parquet"),
+                read_rollouts(docs / "v2" / "mug_on_coaster_rollouts.parquet"),
+                read_rollouts(docs / "v2" / "carrot_in_blue_bin_rollouts.parquet"))
+
+
+def test_swap_baseline_keeps_the_runs_finetunes_and_the_baselines_single_task_rows() -> None:
+    mod = _load("miniature_swap_baseline")
+    v3, v2_mug, v2_carrot = _tables()
+    out = mod.swap_baseline(v3, [v2_mug, v2_carrot])
+    assert len(out) == 1600 and set(out["task"]) == {"mug_on_coaster"}  # carrot: not a task of the run
+    ft, st = (out[out["policy"].str.startswith(k)] for k in ("finetuned_", "single_task_"))
+    assert ft.equals(v3[v3["policy"].str.startswith("finetuned_")].reset_index(drop=True))
+    assert st["started_at"].max() < v3["started_at"].min()  # the single-task rows are v2's
+    # every finetuned rollout keeps a single-task partner on the same trial
+    assert set(zip(ft["condition"], ft["seed"])) == set(zip(st["condition"], st["seed"]))
+
+
+def test_swap_baseline_refuses_tables_that_would_not_pair() -> None:
+    mod = _load("miniature_swap_baseline")
+    v3, v2_mug, _ = _tables()
+    with pytest.raises(ValueError, match="different trials"):
+        mod.swap_baseline(v3, [v2_mug[v2_mug["seed"] != v2_mug["seed"].iloc[0]]])
+    other = v2_mug.copy()
+    other["task_version"] = 1
+    with pytest.raises(ValueError, match="task versions"):
+        mod.swap_baseline(v3, [other])
+    with pytest.raises(ValueError, match="no single_task"):
+        mod.swap_baseline(v3, [v2_mug[v2_mug["policy"].str.startswith("finetuned_")]])
+    assert mod.main(["a.parquet", "-o"]) == 2  # usage
