@@ -57,6 +57,26 @@ class NoiseSchedule:
         self.num_train_steps = num_train_steps
         self.alphas_cumprod = torch.as_tensor(cosine_alphas_cumprod(num_train_steps), dtype=torch.float64)
 
+    def min_snr_weights(self, gamma: float) -> torch.Tensor:
+        """The min-SNR loss weight of each timestep, min(SNR_t, γ) / SNR_t with SNR_t = ᾱ_t / (1 - ᾱ_t)
+        (Hang et al. 2023): noise-prediction errors at low noise, where SNR is large, count less.
+
+        Parameters
+        ----------
+        gamma : float
+            The cap γ > 0.
+
+        Returns
+        -------
+        torch.Tensor
+            (num_train_steps,) float32 weights in (0, 1].
+        """
+        if gamma <= 0:
+            raise ValueError(f"the min-SNR cap must be positive, got {gamma}")
+        ab = self.alphas_cumprod.float()
+        snr = ab / (1 - ab)
+        return torch.clamp(snr, max=gamma) / snr
+
     def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """x_t = sqrt(ᾱ_t) x0 + sqrt(1-ᾱ_t) ε.
 

@@ -373,11 +373,7 @@ def train(
     sched = NoiseSchedule(cfg.num_train_steps)
     sampler = BalancedSampler(sources, tcfg.weights, seed=tcfg.seed)
     gen = torch.Generator().manual_seed(tcfg.seed + 1)
-    w_snr = None
-    if tcfg.min_snr_gamma > 0:
-        ab = sched.alphas_cumprod.float()
-        snr = ab / (1 - ab)
-        w_snr = torch.clamp(snr, max=tcfg.min_snr_gamma) / snr
+    w_snr = sched.min_snr_weights(tcfg.min_snr_gamma) if tcfg.min_snr_gamma > 0 else None
 
     losses: list[float] = []
     start, elapsed0 = 0, 0.0

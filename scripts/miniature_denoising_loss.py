@@ -5,7 +5,8 @@ Usage: python scripts/miniature_denoising_loss.py TRAIN_DEMOS HELDOUT_DEMOS CKPT
 For each checkpoint, on up to 2048 windows of each demonstration file (each checkpoint normalising
 with its own normaliser, as at evaluation; windows, noise and diffusion timesteps drawn from seed 0,
 the same for every checkpoint):
-* the training objective, the noise-prediction error min-SNR weighted as in `lbmstats_policy.train`.
+* the training objective, the noise-prediction error min-SNR weighted with the checkpoint's own γ
+  (`info["min_snr_gamma"]`), as in `lbmstats_policy.train`.
   It is in the checkpoint's normalised action units, so it compares only checkpoints that share a
   normaliser (e.g. two LBMs fitted on the same data), not an LBM with a single-task policy;
 * the error of the predicted clean action chunk x̂0 in metres: the end effectors' positions
@@ -30,9 +31,10 @@ from lbmstats_policy.checkpoint import Checkpoint, load_checkpoint  # noqa: E402
 from lbmstats_policy.data import cut_windows, normalized_source  # noqa: E402
 from lbmstats_policy.model import DiTNoisePredictor  # noqa: E402
 from lbmstats_policy.schedule import NoiseSchedule  # noqa: E402
+from lbmstats_policy.train import TrainConfig  # noqa: E402
 from lbmstats_sim.demos import read_episodes  # noqa: E402
 
-WINDOWS, REPEATS, MIN_SNR_GAMMA = 2048, 4, 5.0
+WINDOWS, REPEATS = 2048, 4
 LOW_NOISE_STEPS = 10  # x̂0 error measured at diffusion timesteps 0..9
 
 
@@ -74,7 +76,8 @@ def denoising_loss(ck: Checkpoint, demos: str, seed: int = 0) -> tuple[float, fl
         obs["lang"] = torch.as_tensor(np.stack(lang), dtype=torch.float32)
     sched = NoiseSchedule(cfg.num_train_steps)
     ab = sched.alphas_cumprod.float()
-    weight = torch.clamp(ab / (1 - ab), max=MIN_SNR_GAMMA) / (ab / (1 - ab))
+    gamma = float(ck.info.get("min_snr_gamma", TrainConfig.min_snr_gamma))  # as the checkpoint was trained
+    weight = sched.min_snr_weights(gamma) if gamma > 0 else torch.ones_like(ab)
     act_norm = ck.normalizers.get(eps[0].task, norm).action
     half_range = torch.as_tensor((act_norm.hi - act_norm.lo) / 2.0, dtype=torch.float32)  # raw units per normalised
     pos = np.r_[LEFT_POS, RIGHT_POS]

@@ -131,6 +131,19 @@ def test_normalizer_leaves_rotation_dims_untouched() -> None:
 
 
 # ---------------------------------------------------------------- schedule + DDIM
+def test_min_snr_weights_cap_the_snr_at_gamma() -> None:
+    """min(SNR_t, γ) / SNR_t, SNR_t = ᾱ_t / (1 - ᾱ_t), against the formula in float64 from the raw ᾱ."""
+    sched = NoiseSchedule(100)
+    ab = cosine_alphas_cumprod(100)
+    snr = ab / (1 - ab)
+    w = sched.min_snr_weights(5.0).numpy()
+    assert w.dtype == np.float32 and w.shape == (100,)
+    np.testing.assert_allclose(w, np.minimum(snr, 5.0) / snr, rtol=1e-4)  # float32 1 - ᾱ near ᾱ ≈ 1
+    assert w[-1] == 1.0 and w[0] < 0.01  # pure noise: weight 1; the least noisy step: SNR ≫ γ
+    with pytest.raises(ValueError, match="positive"):
+        sched.min_snr_weights(0.0)
+
+
 def test_cosine_schedule_shape() -> None:
     ab = cosine_alphas_cumprod(100)
     assert np.all(np.diff(ab) < 0)
