@@ -2,8 +2,9 @@
 
 Usage: python scripts/miniature_swap_baseline.py RUN_TABLE BASELINE_TABLE [BASELINE_TABLE ...] -o OUT_TABLE
 
-Writes OUT_TABLE (a rollout table) from RUN_TABLE's `finetuned_*` rows and the `single_task_*` rows
-of the BASELINE_TABLEs, for the targets (tasks) that RUN_TABLE has. Rows pair only when both runs
+Writes OUT_TABLE (a rollout table) from RUN_TABLE's `finetuned_<pct>` rows and the
+`single_task_<pct>` rows of the BASELINE_TABLEs, for the targets (tasks) that RUN_TABLE has (other
+names, e.g. a second training seed's `single_task_100_seed1`, are left out). Rows pair only when both runs
 evaluated the same trials (the same campaign seed, trials and conditions, and task version): the
 script refuses tables whose (task, condition, trial seed) sets differ, or whose task versions
 differ, so every finetuned rollout keeps its single-task partner. Then run step 6 of
@@ -12,6 +13,7 @@ scripts/lbm_miniature.sh on OUT_TABLE's folder (`lbmstats compare`, `miniature_f
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -20,6 +22,7 @@ import pandas as pd
 from lbmstats.schema import read_rollouts, write_rollouts
 
 TRIAL_KEY = ["task", "condition", "seed"]
+FINETUNED, SINGLE_TASK = re.compile(r"finetuned_\d+"), re.compile(r"single_task_\d+")
 
 
 def _trials(df: pd.DataFrame) -> set[tuple[object, ...]]:
@@ -44,18 +47,20 @@ def swap_baseline(run: pd.DataFrame, baselines: list[pd.DataFrame]) -> pd.DataFr
     Raises
     ------
     ValueError
-        When a table has no rows of a kind, or the two sides did not evaluate the same trials or
-        task versions.
+        When a table has no rows of a kind, a baseline policy has two rollouts of a trial, or the
+        two sides did not evaluate the same trials or task versions.
     """
-    finetuned = run[run["policy"].astype(str).str.startswith("finetuned_")]
+    finetuned = run[run["policy"].astype(str).str.fullmatch(FINETUNED)]
     if finetuned.empty:
         raise ValueError("the run table has no finetuned_* rows")
     base = pd.concat(baselines, ignore_index=True)
-    single = base[base["policy"].astype(str).str.startswith("single_task_")
+    single = base[base["policy"].astype(str).str.fullmatch(SINGLE_TASK)
                   & base["task"].isin(set(finetuned["task"]))]
     if single.empty:
         raise ValueError("the baseline tables have no single_task_* rows of the run's tasks "
                          f"({', '.join(sorted(map(str, set(finetuned['task']))))})")
+    if single.duplicated(["policy", *TRIAL_KEY]).any():
+        raise ValueError("a single-task policy has two rollouts of one trial (the same table given twice?)")
     if _trials(finetuned) != _trials(single):
         raise ValueError("the run and the baseline evaluated different trials (task, condition, seed); "
                          "their rows would not pair")

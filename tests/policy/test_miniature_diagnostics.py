@@ -57,14 +57,16 @@ def _tables():
         warnings.simplefilter("ignore")
         return (read_rollouts(docs / "v3" / "mug_on_coaster_rollouts.parquet"),
                 read_rollouts(docs / "v2" / "mug_on_coaster_rollouts.parquet"),
-                read_rollouts(docs / "v2" / "carrot_in_blue_bin_rollouts.parquet"))
+                read_rollouts(docs / "v2" / "carrot_in_blue_bin_rollouts.parquet"),
+                read_rollouts(docs / "v2" / "mug_on_coaster_seed1_rollouts.parquet"))
 
 
 def test_swap_baseline_keeps_the_runs_finetunes_and_the_baselines_single_task_rows() -> None:
     mod = _load("miniature_swap_baseline")
-    v3, v2_mug, v2_carrot = _tables()
-    out = mod.swap_baseline(v3, [v2_mug, v2_carrot])
-    assert len(out) == 1600 and set(out["task"]) == {"mug_on_coaster"}  # carrot: not a task of the run
+    v3, v2_mug, v2_carrot, v2_seed1 = _tables()
+    out = mod.swap_baseline(v3, [v2_mug, v2_carrot, v2_seed1])
+    # carrot: not a task of the run; the second training seed's single_task_100_seed1: not a fraction
+    assert len(out) == 1600 and set(out["task"]) == {"mug_on_coaster"} and out["policy"].nunique() == 8
     ft, st = (out[out["policy"].str.startswith(k)] for k in ("finetuned_", "single_task_"))
     assert ft.equals(v3[v3["policy"].str.startswith("finetuned_")].reset_index(drop=True))
     assert st["started_at"].max() < v3["started_at"].min()  # the single-task rows are v2's
@@ -74,7 +76,9 @@ def test_swap_baseline_keeps_the_runs_finetunes_and_the_baselines_single_task_ro
 
 def test_swap_baseline_refuses_tables_that_would_not_pair() -> None:
     mod = _load("miniature_swap_baseline")
-    v3, v2_mug, _ = _tables()
+    v3, v2_mug, _, _ = _tables()
+    with pytest.raises(ValueError, match="two rollouts of one trial"):
+        mod.swap_baseline(v3, [v2_mug, v2_mug])
     with pytest.raises(ValueError, match="different trials"):
         mod.swap_baseline(v3, [v2_mug[v2_mug["seed"] != v2_mug["seed"].iloc[0]]])
     other = v2_mug.copy()
