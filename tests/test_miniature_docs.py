@@ -177,3 +177,101 @@ def test_v3_against_v2_finetuned_p_values_are_the_compare_output() -> None:
     q = float(re.search(r"lower under v3 at 50 and 100 % \(Welch p = ([\d.]+) each", _v3_section()).group(1))
     for f in (0.5, 1.0):
         assert q == pytest.approx(p[f][1], rel=0.03)
+
+
+V4_SECTION = "**Both targets under v4, measured 2026-12-17**"
+V4_TABLES = {"mug_on_coaster": "v4/mug_on_coaster_rollouts.parquet",
+             "carrot_in_blue_bin": "v4/carrot_in_blue_bin_rollouts.parquet"}
+
+
+def _v4_section() -> str:
+    doc = _doc()
+    start = doc.index(V4_SECTION)
+    end = doc.find("### ", start)
+    return doc[start:end if end > 0 else len(doc)]
+
+
+def _lai(table: str, task: str, condition: str = "nominal") -> dict[float, tuple[str, int | None]]:
+    """Data fraction -> (decision symbol, the pair Lai's test stopped at or None) of the pair in each
+    fraction's success group of a `compare --by domain,condition,data_fraction` text output."""
+    text = re.sub(r"\s+", " ", (DOCS / "miniature" / table).read_text())
+    out = {}
+    head = rf"success · domain=sim, condition={condition}, data_fraction=([\d.]+), task={task}\b"
+    for m in re.finditer(head, text):
+        w = re.compile(r"\S+ ([<>~]) \S+ \(lai, α=0\.05; (?:stopped at pair (\d+)|undecided)").search(text, m.end())
+        assert w is not None
+        out[float(m.group(1))] = (w.group(1), int(w.group(2)) if w.group(2) else None)
+    return out
+
+
+def test_v4_success_counts_are_the_tables_on_v2s_trials() -> None:
+    section = _v4_section()
+    for task, table in V4_TABLES.items():
+        s = _successes(table)
+        phrase = f"`{task}`: finetuned {_counts(s, 'finetuned')}, single-task {_counts(s, 'single_task')}"
+        assert phrase in section, f"miniature.md does not quote v4's {task} successes: {phrase!r}"
+        key = ["policy", "condition", "trial"]
+        a, b = (pd.read_parquet(DOCS / "miniature" / t).sort_values(key)
+                for t in (f"v2/{task}_rollouts.parquet", table))
+        assert (a["seed"].to_numpy() == b["seed"].to_numpy()).all(), f"v4's {task} trials are not v2's"
+
+
+def test_v4_lai_decisions_are_the_compare_output() -> None:
+    section = _v4_section()
+    mug, carrot = (_lai("v4/compare_by_fraction.txt", t) for t in V4_TABLES)
+    assert sorted(mug) == sorted(carrot) == [0.1, 0.25, 0.5, 1.0]
+    assert mug[1.0][0] == ">" and all(mug[f] == ("~", None) for f in (0.1, 0.25, 0.5))
+    assert carrot[0.25][0] == ">" and all(carrot[f] == ("~", None) for f in (0.1, 0.5, 1.0))
+    assert f"single-task better at 100 % (stopped at pair {mug[1.0][1]})" in section
+    assert f"single-task better at 25 % (pair {carrot[0.25][1]})" in section
+    # ">" is the single-task side: the pair prints the better policy first
+    text = (DOCS / "miniature" / "v4" / "compare_by_fraction.txt").read_text()
+    assert "single_task_100 > finetuned_100  (lai" in text and "finetuned_25 > single_task_25" not in text
+
+
+def test_v4_welch_p_values_are_the_compare_output() -> None:
+    section = _v4_section()
+    carrot = _welch("v4/compare_by_fraction.txt", "carrot_in_blue_bin")
+    mug = _welch("v4/compare_by_fraction.txt", "mug_on_coaster")
+    m = re.search(r"single-task better at every fraction of carrot \(p = ([^,]+), ([^,]+), ([^,]+), ([^ ]+) at "
+                  r"10 / 25 / 50 / 100 %\) and at 25, 50 and 100 % of mug \(p = ([^,]+), ([^,]+), ([^;]+); "
+                  r"10 %: p = ([\d.]+)\)", section)
+    assert m is not None, "miniature.md's v4 section no longer states its Welch p-values"
+    actual = [carrot[f] for f in (0.1, 0.25, 0.5, 1.0)] + [mug[f] for f in (0.25, 0.5, 1.0, 0.1)]
+    for q, (side, p) in zip((float(x) for x in m.groups()), actual):
+        assert q == pytest.approx(p, rel=0.06)
+    assert [s for s, _ in actual[:7]] == [">"] * 7 and actual[7][0] == "~"
+
+
+def test_v4_lbm_check_and_pass_mark_are_the_outputs() -> None:
+    tables = {v: pd.read_parquet(DOCS / "miniature" / v / "lbm_pretraining_tasks.parquet") for v in ("v2", "v3", "v4")}
+    key = ["task", "trial"]
+    assert all((tables["v2"].sort_values(key)["seed"].to_numpy() == t.sort_values(key)["seed"].to_numpy()).all()
+               for t in tables.values())
+    n = {v: int(t["success"].sum()) for v, t in tables.items()}
+    per = tables["v4"].groupby("task")["success"].sum()
+    section = _v4_section()
+    assert f"{n['v4']} of 180 (v3: {n['v3']}, v2: {n['v2']})" in section
+    assert (f"`mug_on_plate` {int(per['mug_on_plate'])} of 20 again, `apple_on_plate` {int(per['apple_on_plate'])}, "
+            f"`lemon_in_red_bin` {int(per['lemon_in_red_bin'])}") in section
+    for summary in ("v4/summary.md", "v4/vs_v2_summary.md"):
+        text = (DOCS / "miniature" / summary).read_text()
+        assert "nominal: the pass mark holds on 0 of 2 targets" in text, summary
+    assert "**Pass mark: not met** on either target" in section
+
+
+def test_v4_single_task_against_v2s_is_the_compare_output() -> None:
+    section = _v4_section()
+    st = {v: {t: _successes(f"{v}/{t}_rollouts.parquet") for t in V4_TABLES} for v in ("v2", "v4")}
+    c = {t: _lai("v4/compare_single_task_v2_v4.txt", t) for t in V4_TABLES}
+    assert c["carrot_in_blue_bin"][0.5][0] == c["carrot_in_blue_bin"][1.0][0] == c["mug_on_coaster"][0.5][0] == ">"
+    text = (DOCS / "miniature" / "v4" / "compare_single_task_v2_v4.txt").read_text()
+    assert "v2_single_task_100 > v4_single_task_100  (lai" in text  # v2's side is the better one
+    cr = [st[v]["carrot_in_blue_bin"][f"single_task_{p}"] for v in ("v2", "v4") for p in (50, 100)]
+    assert cr[0] == cr[1] and cr[2] == cr[3]
+    assert (f"on carrot at 50 and 100 % ({cr[0]} against {cr[2]} successes at each; Lai stopped at pairs "
+            f"{c['carrot_in_blue_bin'][0.5][1]} and {c['carrot_in_blue_bin'][1.0][1]})") in section
+    mug = (st["v2"]["mug_on_coaster"]["single_task_50"], st["v4"]["mug_on_coaster"]["single_task_50"])
+    assert f"on mug at 50 % ({mug[0]} against {mug[1]}, pair {c['mug_on_coaster'][0.5][1]})" in section
+    assert all(c[t][f] == ("~", None) for t in V4_TABLES for f in (0.1, 0.25)
+               ) and c["mug_on_coaster"][1.0] == ("~", None)
