@@ -238,7 +238,7 @@ def test_v4_welch_p_values_are_the_compare_output() -> None:
                   r"10 %: p = ([\d.]+)\)", section)
     assert m is not None, "miniature.md's v4 section no longer states its Welch p-values"
     actual = [carrot[f] for f in (0.1, 0.25, 0.5, 1.0)] + [mug[f] for f in (0.25, 0.5, 1.0, 0.1)]
-    for q, (side, p) in zip((float(x) for x in m.groups()), actual):
+    for q, (_, p) in zip((float(x) for x in m.groups()), actual):
         assert q == pytest.approx(p, rel=0.06)
     assert [s for s, _ in actual[:7]] == [">"] * 7 and actual[7][0] == "~"
 
