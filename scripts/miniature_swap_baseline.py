@@ -6,8 +6,9 @@ Writes OUT_TABLE (a rollout table) from RUN_TABLE's `finetuned_<pct>` rows and t
 `single_task_<pct>` rows of the BASELINE_TABLEs, for the targets (tasks) that RUN_TABLE has (other
 names, e.g. a second training seed's `single_task_100_seed1`, are left out). Rows pair only when both runs
 evaluated the same trials (the same campaign seed, trials and conditions, and task version): the
-script refuses tables whose (task, condition, trial seed) sets differ, or whose task versions
-differ, so every finetuned rollout keeps its single-task partner. Then run step 6 of
+script refuses tables in which any policy's (domain, task, condition, trial, seed) set differs from
+the others', a trial repeats, a rollout is not ok, or the task versions or data fractions differ,
+so every finetuned rollout keeps its single-task partner (exit code 2, one line). Then run step 6 of
 scripts/lbm_miniature.sh on OUT_TABLE's folder (`lbmstats compare`, `miniature_figures.py`).
 """
 
@@ -19,18 +20,37 @@ from pathlib import Path
 
 import pandas as pd
 
+from lbmstats.errors import UserError
 from lbmstats.schema import read_rollouts, write_rollouts
 
-TRIAL_KEY = ["task", "condition", "seed"]
-FINETUNED, SINGLE_TASK = re.compile(r"finetuned_\d+"), re.compile(r"single_task_\d+")
+TRIAL_KEY = ["domain", "task", "condition", "trial", "seed"]  # `lbmstats compare` pairs rows by trial
+FINETUNED, SINGLE_TASK = re.compile(r"finetuned_(\d+)"), re.compile(r"single_task_(\d+)")
 
 
-def _trials(df: pd.DataFrame) -> set[tuple[object, ...]]:
-    return set(map(tuple, df[TRIAL_KEY].drop_duplicates().itertuples(index=False)))
+def _check_side(df: pd.DataFrame, side: str) -> set[tuple[object, ...]]:
+    """The trials that every policy of one side ran (all policies must have run the same ones, once
+    each, with status ok): the set of (domain, task, condition, trial, seed)."""
+    if "task_version" not in df.columns:
+        raise ValueError(f"the {side} rows have no task_version column; rows of unknown version do not pair")
+    if (df["status"] != "ok").any():
+        raise ValueError(f"the {side} rows include rollouts whose status is not ok; they would leave pairs out")
+    if df.duplicated(["policy", *TRIAL_KEY[:4]]).any():
+        raise ValueError(f"a {side} policy has two rollouts of one trial (the same table given twice?)")
+    trials = None
+    for policy, g in df.groupby("policy", sort=True):
+        these = set(map(tuple, g[TRIAL_KEY].itertuples(index=False)))
+        if trials is not None and these != trials:
+            raise ValueError(f"the {side} policy {policy} did not run the same trials as the others")
+        trials = these
+    return trials or set()
 
 
 def swap_baseline(run: pd.DataFrame, baselines: list[pd.DataFrame]) -> pd.DataFrame:
     """The finetuned rows of `run` with the single-task rows of `baselines` on `run`'s tasks.
+
+    Every policy on both sides must have run exactly the same trials (domain, task, condition,
+    trial index and trial seed), once each, with status ok, and both sides the same task version
+    and the same data fractions, so that every finetuned rollout keeps its single-task partner.
 
     Parameters
     ----------
@@ -47,28 +67,30 @@ def swap_baseline(run: pd.DataFrame, baselines: list[pd.DataFrame]) -> pd.DataFr
     Raises
     ------
     ValueError
-        When a table has no rows of a kind, a baseline policy has two rollouts of a trial, or the
-        two sides did not evaluate the same trials or task versions.
+        When a side has no rows, a policy's trials differ from the others' or repeat, a rollout is
+        not ok, the task versions or the data fractions differ.
     """
     finetuned = run[run["policy"].astype(str).str.fullmatch(FINETUNED)]
     if finetuned.empty:
-        raise ValueError("the run table has no finetuned_* rows")
+        raise ValueError("the run table has no finetuned_<pct> rows")
     base = pd.concat(baselines, ignore_index=True)
     single = base[base["policy"].astype(str).str.fullmatch(SINGLE_TASK)
                   & base["task"].isin(set(finetuned["task"]))]
     if single.empty:
-        raise ValueError("the baseline tables have no single_task_* rows of the run's tasks "
+        raise ValueError("the baseline tables have no single_task_<pct> rows of the run's tasks "
                          f"({', '.join(sorted(map(str, set(finetuned['task']))))})")
-    if single.duplicated(["policy", *TRIAL_KEY]).any():
-        raise ValueError("a single-task policy has two rollouts of one trial (the same table given twice?)")
-    if _trials(finetuned) != _trials(single):
-        raise ValueError("the run and the baseline evaluated different trials (task, condition, seed); "
+    if _check_side(finetuned, "run") != _check_side(single, "baseline"):
+        raise ValueError("the run and the baseline evaluated different trials (task, condition, trial, seed); "
                          "their rows would not pair")
-    if "task_version" in run.columns:
-        versions = set(finetuned["task_version"]) | set(single.get("task_version", pd.Series(dtype=object)))
-        if len(versions) != 1:
-            raise ValueError(f"the tables hold task versions {sorted(map(str, versions))}; rows of "
-                             "different versions do not pair")
+    versions = set(finetuned["task_version"]) | set(single["task_version"])
+    if len(versions) != 1:
+        raise ValueError(f"the tables hold task versions {sorted(map(str, versions))}; rows of "
+                         "different versions do not pair")
+    pcts = [{FINETUNED.fullmatch(str(p)).group(1) for p in finetuned["policy"]},  # type: ignore[union-attr]
+            {SINGLE_TASK.fullmatch(str(p)).group(1) for p in single["policy"]}]  # type: ignore[union-attr]
+    if pcts[0] != pcts[1]:
+        raise ValueError(f"the run's finetuned fractions {sorted(pcts[0], key=int)} are not the baseline's "
+                         f"single-task fractions {sorted(pcts[1], key=int)}")
     return pd.concat([finetuned, single], ignore_index=True)
 
 
@@ -80,11 +102,11 @@ def main(argv: list[str]) -> int:
     run_path, *base_paths = argv[:-2]
     try:
         table = swap_baseline(read_rollouts(run_path), [read_rollouts(p) for p in base_paths])
-    except ValueError as e:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        write_rollouts(table, out)
+    except (ValueError, UserError) as e:  # RolloutTableError (a bad table) is both
         print(f"miniature_swap_baseline: error: {e}", file=sys.stderr)
         return 2
-    Path(out).parent.mkdir(parents=True, exist_ok=True)
-    write_rollouts(table, out)
     print(f"wrote {len(table)} rows ({table['policy'].nunique()} policies) to {out}")
     return 0
 

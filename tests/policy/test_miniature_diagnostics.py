@@ -5,6 +5,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from lbmstats.action_observation import OBJECT_VOCABULARY, OBJECTS_DIM, PROPRIO_DIM, SLOT_DIM, SLOT_PRESENT
@@ -88,3 +89,48 @@ def test_swap_baseline_refuses_tables_that_would_not_pair() -> None:
     with pytest.raises(ValueError, match="no single_task"):
         mod.swap_baseline(v3, [v2_mug[v2_mug["policy"].str.startswith("finetuned_")]])
     assert mod.main(["a.parquet", "-o"]) == 2  # usage
+
+
+def _single(df, pct: int):
+    return df["policy"] == f"single_task_{pct}"
+
+
+@pytest.mark.parametrize("damage, message", [
+    ("permuted trial indices", "did not run the same trials"),
+    ("a truncated policy", "did not run the same trials"),
+    ("a missing fraction", "fractions"),
+    ("a repeated run row", "two rollouts of one trial"),
+    ("a rollout not ok", "status is not ok"),
+    ("no task_version", "no task_version"),
+])
+def test_swap_baseline_refuses_each_way_of_losing_a_pair(damage: str, message: str) -> None:
+    mod = _load("miniature_swap_baseline")
+    v3, v2_mug, _, _ = _tables()
+    run, base = v3.copy(), v2_mug.copy()
+    st50 = _single(base, 50)
+    if damage == "permuted trial indices":  # the same seeds, but trial i no longer holds seed i
+        base.loc[st50, "trial"] = base.loc[st50, "trial"].to_numpy()[::-1]
+    elif damage == "a truncated policy":
+        base = base[~(st50 & (base["trial"] >= 50))]
+    elif damage == "a missing fraction":
+        base = base[~_single(base, 25)]
+    elif damage == "a repeated run row":
+        run = pd.concat([run, run[run["policy"] == "finetuned_10"].head(1)], ignore_index=True)
+    elif damage == "a rollout not ok":
+        base.loc[base.index[st50][0], "status"] = "error"
+    elif damage == "no task_version":
+        base = base.drop(columns="task_version")
+    with pytest.raises(ValueError, match=message):
+        mod.swap_baseline(run, [base])
+
+
+def test_swap_baseline_cli_writes_the_table_or_one_error_line(tmp_path, capsys) -> None:
+    mod = _load("miniature_swap_baseline")
+    docs = SCRIPTS.parent / "docs" / "miniature"
+    out = tmp_path / "vs" / "rollouts.parquet"
+    run, base = str(docs / "v3" / "mug_on_coaster_rollouts.parquet"), str(docs / "v2" / "mug_on_coaster_rollouts.parquet")
+    assert mod.main([run, base, "-o", str(out)]) == 0 and len(pd.read_parquet(out)) == 1600
+    assert mod.main([run, str(tmp_path / "missing.parquet"), "-o", str(tmp_path / "x.parquet")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("miniature_swap_baseline: error:") and "missing.parquet" in err[0]
+    assert not (tmp_path / "x.parquet").exists()
