@@ -187,21 +187,37 @@ V4_TABLES = {"mug_on_coaster": "v4/mug_on_coaster_rollouts.parquet",
 def _v4_section() -> str:
     doc = _doc()
     start = doc.index(V4_SECTION)
-    end = doc.find("### ", start)
-    return doc[start:end if end > 0 else len(doc)]
+    return doc[start:doc.index("The earlier measurements (task version 1", start)]
+
+
+def _decisions(table: str, task: str, metric: str, condition: str = "nominal") -> dict[float, tuple[str, str]]:
+    """Data fraction -> (the pair's winner or "" when undecided, the rest of its line) in each
+    fraction's `metric` group of a `compare --by domain,condition,data_fraction` text output. The
+    better policy is printed first: "A > B" (A won) or "A ~ B" (undecided)."""
+    text = re.sub(r"\s+", " ", (DOCS / "miniature" / table).read_text())
+    out = {}
+    head = rf"{metric} · domain=sim, condition={condition}, data_fraction=([\d.]+), task={task}\b"
+    for m in re.finditer(head, text):
+        w = re.compile(r"(\S+) ([>~]) \S+ \((?:lai|welch), α=0\.05; ([^)]*)\)").search(text, m.end())
+        assert w is not None
+        out[float(m.group(1))] = (w.group(1) if w.group(2) == ">" else "", w.group(3))
+    return out
 
 
 def _lai(table: str, task: str, condition: str = "nominal") -> dict[float, tuple[str, int | None]]:
-    """Data fraction -> (decision symbol, the pair Lai's test stopped at or None) of the pair in each
-    fraction's success group of a `compare --by domain,condition,data_fraction` text output."""
-    text = re.sub(r"\s+", " ", (DOCS / "miniature" / table).read_text())
+    """Data fraction -> (the winner or "", the pair Lai's test stopped at or None)."""
     out = {}
-    head = rf"success · domain=sim, condition={condition}, data_fraction=([\d.]+), task={task}\b"
-    for m in re.finditer(head, text):
-        w = re.compile(r"\S+ ([<>~]) \S+ \(lai, α=0\.05; (?:stopped at pair (\d+)|undecided)").search(text, m.end())
-        assert w is not None
-        out[float(m.group(1))] = (w.group(1), int(w.group(2)) if w.group(2) else None)
+    for f, (winner, rest) in _decisions(table, task, "success", condition).items():
+        stop = re.match(r"stopped at pair (\d+)", rest)
+        assert (stop is not None) == bool(winner), rest
+        out[f] = (winner, int(stop.group(1)) if stop else None)
     return out
+
+
+def _welch_winner(table: str, task: str, condition: str = "nominal") -> dict[float, tuple[str, float]]:
+    """Data fraction -> (the winner or "", Welch's p)."""
+    return {f: (w, float(rest.split("p=")[1])) for f, (w, rest) in _decisions(table, task, "task completion",
+                                                                                 condition).items()}
 
 
 def test_v4_success_counts_are_the_tables_on_v2s_trials() -> None:
@@ -220,19 +236,16 @@ def test_v4_lai_decisions_are_the_compare_output() -> None:
     section = _v4_section()
     mug, carrot = (_lai("v4/compare_by_fraction.txt", t) for t in V4_TABLES)
     assert sorted(mug) == sorted(carrot) == [0.1, 0.25, 0.5, 1.0]
-    assert mug[1.0][0] == ">" and all(mug[f] == ("~", None) for f in (0.1, 0.25, 0.5))
-    assert carrot[0.25][0] == ">" and all(carrot[f] == ("~", None) for f in (0.1, 0.5, 1.0))
+    assert mug[1.0][0] == "single_task_100" and all(mug[f] == ("", None) for f in (0.1, 0.25, 0.5))
+    assert carrot[0.25][0] == "single_task_25" and all(carrot[f] == ("", None) for f in (0.1, 0.5, 1.0))
     assert f"single-task better at 100 % (stopped at pair {mug[1.0][1]})" in section
     assert f"single-task better at 25 % (pair {carrot[0.25][1]})" in section
-    # ">" is the single-task side: the pair prints the better policy first
-    text = (DOCS / "miniature" / "v4" / "compare_by_fraction.txt").read_text()
-    assert "single_task_100 > finetuned_100  (lai" in text and "finetuned_25 > single_task_25" not in text
 
 
 def test_v4_welch_p_values_are_the_compare_output() -> None:
     section = _v4_section()
-    carrot = _welch("v4/compare_by_fraction.txt", "carrot_in_blue_bin")
-    mug = _welch("v4/compare_by_fraction.txt", "mug_on_coaster")
+    carrot = _welch_winner("v4/compare_by_fraction.txt", "carrot_in_blue_bin")
+    mug = _welch_winner("v4/compare_by_fraction.txt", "mug_on_coaster")
     m = re.search(r"single-task better at every fraction of carrot \(p = ([^,]+), ([^,]+), ([^,]+), ([^ ]+) at "
                   r"10 / 25 / 50 / 100 %\) and at 25, 50 and 100 % of mug \(p = ([^,]+), ([^,]+), ([^;]+); "
                   r"10 %: p = ([\d.]+)\)", section)
@@ -240,7 +253,7 @@ def test_v4_welch_p_values_are_the_compare_output() -> None:
     actual = [carrot[f] for f in (0.1, 0.25, 0.5, 1.0)] + [mug[f] for f in (0.25, 0.5, 1.0, 0.1)]
     for q, (_, p) in zip((float(x) for x in m.groups()), actual):
         assert q == pytest.approx(p, rel=0.06)
-    assert [s for s, _ in actual[:7]] == [">"] * 7 and actual[7][0] == "~"
+    assert all(w.startswith("single_task_") for w, _ in actual[:7]) and actual[7][0] == ""
 
 
 def test_v4_lbm_check_and_pass_mark_are_the_outputs() -> None:
@@ -254,24 +267,61 @@ def test_v4_lbm_check_and_pass_mark_are_the_outputs() -> None:
     assert f"{n['v4']} of 180 (v3: {n['v3']}, v2: {n['v2']})" in section
     assert (f"`mug_on_plate` {int(per['mug_on_plate'])} of 20 again, `apple_on_plate` {int(per['apple_on_plate'])}, "
             f"`lemon_in_red_bin` {int(per['lemon_in_red_bin'])}") in section
+    rows = {}
     for summary in ("v4/summary.md", "v4/vs_v2_summary.md"):
         text = (DOCS / "miniature" / summary).read_text()
         assert "nominal: the pass mark holds on 0 of 2 targets" in text, summary
-    assert "**Pass mark: not met** on either target" in section
+        for task in V4_TABLES:  # the pass-mark table's A, B and passes columns
+            m = re.search(rf"^\| {task} \| nominal \|(?:[^|\n]*\|){{5}} (yes|no) \| (yes|no) \| (yes|no) \|$", text, re.M)
+            assert m is not None, (summary, task)
+            rows[summary, task] = m.groups()
+    assert rows["v4/summary.md", "mug_on_coaster"] == ("no", "no", "no")
+    assert rows["v4/summary.md", "carrot_in_blue_bin"] == ("no", "yes", "no")
+    assert all(rows["v4/vs_v2_summary.md", t] == ("no", "no", "no") for t in V4_TABLES)
+    assert "**Pass mark: not met** on either target (A fails on both; B fails for mug and holds for carrot" in section
+    assert "it fails too, B included" in section
 
 
 def test_v4_single_task_against_v2s_is_the_compare_output() -> None:
     section = _v4_section()
     st = {v: {t: _successes(f"{v}/{t}_rollouts.parquet") for t in V4_TABLES} for v in ("v2", "v4")}
     c = {t: _lai("v4/compare_single_task_v2_v4.txt", t) for t in V4_TABLES}
-    assert c["carrot_in_blue_bin"][0.5][0] == c["carrot_in_blue_bin"][1.0][0] == c["mug_on_coaster"][0.5][0] == ">"
-    text = (DOCS / "miniature" / "v4" / "compare_single_task_v2_v4.txt").read_text()
-    assert "v2_single_task_100 > v4_single_task_100  (lai" in text  # v2's side is the better one
+    assert [c["carrot_in_blue_bin"][f][0] for f in (0.5, 1.0)] == ["v2_single_task_50", "v2_single_task_100"]
+    assert c["mug_on_coaster"][0.5][0] == "v2_single_task_50"
     cr = [st[v]["carrot_in_blue_bin"][f"single_task_{p}"] for v in ("v2", "v4") for p in (50, 100)]
     assert cr[0] == cr[1] and cr[2] == cr[3]
     assert (f"on carrot at 50 and 100 % ({cr[0]} against {cr[2]} successes at each; Lai stopped at pairs "
             f"{c['carrot_in_blue_bin'][0.5][1]} and {c['carrot_in_blue_bin'][1.0][1]})") in section
     mug = (st["v2"]["mug_on_coaster"]["single_task_50"], st["v4"]["mug_on_coaster"]["single_task_50"])
     assert f"on mug at 50 % ({mug[0]} against {mug[1]}, pair {c['mug_on_coaster'][0.5][1]})" in section
-    assert all(c[t][f] == ("~", None) for t in V4_TABLES for f in (0.1, 0.25)
-               ) and c["mug_on_coaster"][1.0] == ("~", None)
+    assert all(c[t][f] == ("", None) for t in V4_TABLES for f in (0.1, 0.25)
+               ) and c["mug_on_coaster"][1.0] == ("", None)
+
+
+def test_where_it_stands_states_v4s_significant_fractions_as_compare_does() -> None:
+    doc = _doc()
+    top = doc[doc.index("**Where it stands"):doc.index("## Design")]
+    mug, carrot = (_lai("v4/compare_by_fraction.txt", t) for t in V4_TABLES)
+    sig = {t: [f"{round(f * 100)} %" for f, (w, _) in sorted(d.items()) if w] for t, d in zip(V4_TABLES, (mug, carrot))}
+    assert sig == {"mug_on_coaster": ["100 %"], "carrot_in_blue_bin": ["25 %"]}
+    assert ("under v4 at 100 % on `mug_on_coaster` and 25 % on `carrot_in_blue_bin`, the other v4 fractions "
+            "undecided") in top
+    assert all(not w.startswith("finetuned") for d in (mug, carrot) for w, _ in d.values())
+
+
+def test_v4_diagnostic_counts_are_its_table_on_the_lbm_checks_trials() -> None:
+    diag = pd.read_parquet(DOCS / "miniature" / "v4" / "diagnostic_mug_on_plate.parquet")
+    lbm = pd.read_parquet(DOCS / "miniature" / "v4" / "lbm_pretraining_tasks.parquet")
+    lbm = lbm[lbm["task"] == "mug_on_plate"].sort_values("trial")
+    n = diag.groupby("policy")["success"].sum()
+    for policy in ("two_task", "single_task"):
+        g = diag[diag["policy"] == policy].sort_values("trial")
+        assert len(g) == 20 and (g["seed"].to_numpy() == lbm["seed"].to_numpy()).all(), policy
+    doc = _doc()
+    assert (f"single-task {int(n['single_task'])} of 20, two-task {int(n['two_task'])} of 20, the v4 LBM "
+            f"{int(lbm['success'].sum())} of 20, on the same trials") in doc
+    # the cut-offs: a reference of at least 3, and two-task neither >= 3 nor <= 1 reads inconclusive
+    assert n["single_task"] >= 3 and 1 < n["two_task"] < 3 and "**inconclusive**" in doc
+    moves = (DOCS / "miniature" / "v4" / "diagnostic_which_object_moves.txt").read_text()
+    for name, median in (("two_task", "7.4"), ("lbm", "5.8"), ("single_mug_on_plate", "1.2")):
+        assert re.search(rf"{name}\.safetensors:.*\n.*median {median},", moves), name
