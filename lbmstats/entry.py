@@ -6,7 +6,7 @@
   "<prog>: interrupted" line and exit code 130. CPython 3.11 marks a KeyboardInterrupt as
   unhandled when it leaves code run by exec() of a string (scipy does that while importing), even
   when we catch it later, and then (run as `python -m …`) ends the process by SIGINT instead of
-  with our exit code;
+  with our exit code (a trade-off: see there);
   `forget_handled_interrupt` clears that mark.
 - A user error (lbmstats.errors.UserError, the one base class of every error a person can fix,
   in all three CLIs) is printed as one line "<prog>: error: …" (`error_line`), exit code 2.
@@ -98,20 +98,19 @@ def restore_sigint() -> None:
 def forget_handled_interrupt() -> None:
     """Tell CPython that the KeyboardInterrupt it saw leave an exec() was handled after all.
 
-    Without this, an interrupt that arrives while a library runs exec("…") (scipy's array-API
-    shim does, at import) sets the interpreter's "unhandled KeyboardInterrupt" flag, and at exit
-    the process kills itself with SIGINT instead of exiting with 130. A shell shows $? = 130 either
-    way; a parent process sees returncode -2. The flag is a C global of CPython 3.11
-    (`_Py_UnhandledKeyboardInterrupt`); where it is not exported (other versions, other
-    interpreters) this does nothing.
-    """
-    try:
-        import ctypes
+    An interrupt that arrives while a library runs exec("…") (scipy's array-API shim does, at
+    import) sets the interpreter's "unhandled KeyboardInterrupt" flag even though we catch it; run
+    as `python -m …`, the process then ends by SIGINT (a parent sees returncode -2) instead of with
+    our exit code 130. The console scripts exit with 130 either way. CPython 3.11-3.13 reset that
+    flag at the start of every exec() of source code, so running one empty exec() clears it.
 
-        flag = ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt")
-    except (ImportError, AttributeError, ValueError, OSError):
-        return
-    flag.value = 0
+    A trade-off, chosen for one behaviour on every entry: a process killed by SIGINT also stops a
+    calling shell loop (`while …; do python -m lbmstats …; done`), one that exits 130 may not; our
+    console scripts have always exited 130, and now `python -m` does too. On 3.14 and later the flag
+    lives elsewhere and this does nothing (a `python -m` run may then end by SIGINT; a shell shows
+    $? = 130 either way).
+    """
+    exec("pass", {})  # a constant: what matters is exec's reset of the flag
 
 
 def one_line_warnings(prog: str) -> None:

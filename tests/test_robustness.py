@@ -483,6 +483,8 @@ raise SystemExit(run_typer(app, ["slow"], "lbmstats"))
 """
 
 
+@pytest.mark.skipif(sys.version_info >= (3, 14), reason="CPython 3.14 keeps the unhandled-interrupt flag where an "
+                    "exec() does not reset it (lbmstats.entry.forget_handled_interrupt)")
 def test_an_interrupt_inside_exec_still_exits_with_130(tmp_path):
     """CPython 3.11 flags a KeyboardInterrupt leaving exec("…") as unhandled and, run with -m (as
     `python -m lbmstats.cli`), ends the process by SIGINT (returncode -2) although we caught it:
