@@ -109,7 +109,7 @@ def train(
     state_every: Annotated[int, typer.Option(
         min=0, help="write a resumable training state (OUT.train-state) every N steps; a rerun with the "
                     "same inputs continues from it (0: off)")] = 500,
-    preset: Annotated[str, typer.Option(help="model size: small or paper")] = "small",
+    preset: Annotated[str, typer.Option(help="model size: small, wide or paper")] = "small",
     objects: Annotated[bool, typer.Option("--objects/--no-objects", help="condition on privileged object state")] = True,
     cameras: Annotated[Optional[list[str]], typer.Option("--cameras", help="cameras to condition on (comma list)")] = None,
     image_size: Annotated[Optional[str], typer.Option(help="WxH (width x height, pixels) of the demos' images; default: read from the demos")] = None,

@@ -94,4 +94,5 @@ class PolicyConfig:
 SMALL = dict(d_model=128, n_layers=4, n_heads=4)
 # Reference "paper-size" denoiser (the LBM DiT is of this order; for benchmarks only)
 PAPER = dict(d_model=768, n_layers=12, n_heads=12, image_feat_dim=512, lang_proj_dim=512)
-PRESETS: dict[str, dict[str, Any]] = {"small": SMALL, "paper": PAPER}
+WIDE = dict(d_model=256, n_layers=4, n_heads=8)  # small's depth at twice its width (a capacity check)
+PRESETS: dict[str, dict[str, Any]] = {"small": SMALL, "wide": WIDE, "paper": PAPER}
