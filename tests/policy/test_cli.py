@@ -203,3 +203,16 @@ def test_train_episodes_subset_records_the_data_fraction_and_resumes(tmp_path, d
     assert ck.info["episodes"] == {"reach_0": 2, "reach_1": 2}
     assert ck.info["data_fraction"] == {"reach_0": 2 / 3, "reach_1": 2 / 3}
     assert not state.exists()  # removed once the checkpoint is on disk
+
+
+def test_preset_sets_the_model_size_and_an_unknown_one_is_one_line(tmp_path, demos) -> None:
+    from lbmstats_policy.config import WIDE
+
+    out = tmp_path / "wide.safetensors"
+    res = runner.invoke(app, ["train", "--data", str(demos), "-o", str(out), "--steps", "1", "--batch-size", "4",
+                              "--threads", "1", "--preset", "wide", "--no-low-motion-filter"])
+    assert res.exit_code == 0, res.output
+    cfg = load_checkpoint(out).config
+    assert (cfg.d_model, cfg.n_layers, cfg.n_heads) == (WIDE["d_model"], WIDE["n_layers"], WIDE["n_heads"])
+    err = _one_line_error(runner.invoke(app, ["train", "--data", str(demos), "-o", str(out), "--preset", "huge"]))
+    assert "huge" in err and "wide" in err
