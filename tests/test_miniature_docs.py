@@ -325,3 +325,11 @@ def test_v4_diagnostic_counts_are_its_table_on_the_lbm_checks_trials() -> None:
     moves = (DOCS / "miniature" / "v4" / "diagnostic_which_object_moves.txt").read_text()
     for name, median in (("two_task", "7.4"), ("lbm", "5.8"), ("single_mug_on_plate", "1.2")):
         assert re.search(rf"{name}\.safetensors:.*\n.*median {median},", moves), name
+
+
+def test_v4_diagnostic_apple_replay_is_quoted() -> None:
+    text = (DOCS / "miniature" / "v4" / "diagnostic_which_object_moves_apple.txt").read_text()
+    med = {name: re.search(rf"{name}\.safetensors:.*\n.*median ([\d.]+), within 2 cm in (\d+) of 20", text).groups()
+           for name in ("two_task", "lbm")}
+    assert (f"median of {med['two_task'][0]} cm, within 2 cm in {'none' if med['two_task'][1] == '0' else med['two_task'][1]}"
+            f" of the 20 trials (LBM {med['lbm'][0]} cm, {'none' if med['lbm'][1] == '0' else med['lbm'][1]};") in _doc()
