@@ -333,3 +333,18 @@ def test_v4_diagnostic_apple_replay_is_quoted() -> None:
            for name in ("two_task", "lbm")}
     assert (f"median of {med['two_task'][0]} cm, within 2 cm in {'none' if med['two_task'][1] == '0' else med['two_task'][1]}"
             f" of the 20 trials (LBM {med['lbm'][0]} cm, {'none' if med['lbm'][1] == '0' else med['lbm'][1]};") in _doc()
+
+
+def test_v4_capacity_diagnostic_is_its_table_and_replay() -> None:
+    diag = pd.read_parquet(DOCS / "miniature" / "v4" / "diagnostic_wide_mug_on_plate.parquet")
+    n = diag.groupby("policy")["success"].sum()
+    text = (DOCS / "miniature" / "v4" / "diagnostic_wide_which_object_moves.txt").read_text()
+    near = {name: re.search(rf"{name}\.safetensors:.*\n.*median ([\d.]+), within 2 cm in (\d+) of 20", text).groups()
+            for name in ("single_wide", "two_task_wide")}
+    doc = _doc()
+    assert (f"the wide single-task policy came within 2 cm of the mug in {near['single_wide'][1]} of 20 trials "
+            f"(median {near['single_wide'][0]} cm) and succeeded in {int(n['single_task_wide'])}; the wide two-task "
+            f"policy within 2 cm in {near['two_task_wide'][1]} of 20 (median {near['two_task_wide'][0]} cm) and "
+            f"succeeded in {int(n['two_task_wide'])}") in doc
+    # the cut-offs: the wide single-task reference >= 10 within 2 cm, the two-task <= 6 reads "not the width"
+    assert int(near["single_wide"][1]) >= 10 and int(near["two_task_wide"][1]) <= 6 and '**"not the width"**' in doc
