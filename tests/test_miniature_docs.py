@@ -309,42 +309,87 @@ def test_where_it_stands_states_v4s_significant_fractions_as_compare_does() -> N
     assert all(not w.startswith("finetuned") for d in (mug, carrot) for w, _ in d.values())
 
 
-def test_v4_diagnostic_counts_are_its_table_on_the_lbm_checks_trials() -> None:
-    diag = pd.read_parquet(DOCS / "miniature" / "v4" / "diagnostic_mug_on_plate.parquet")
+def _section(start: str, end: str) -> str:
+    doc = _doc()
+    i = doc.index(start)
+    return doc[i:doc.index(end, i)]
+
+
+def _replay(name: str) -> dict[str, dict[str, object]]:
+    """Checkpoint stem -> successes, moved-object counts, median and within-2-cm count of a
+    `miniature_which_object_moves.py` output under docs/miniature/v4/."""
+    out: dict[str, dict[str, object]] = {}
+    text = (DOCS / "miniature" / "v4" / name).read_text()
+    for m in re.finditer(r"(\w+)\.safetensors: (\d+)/20 successes; trials in which each object moved over 5 cm: "
+                         r"(\{[^}]*\}); nothing moved in \d+\n.*median ([\d.]+), within 2 cm in (\d+) of 20", text):
+        moved = {k: int(v) for k, v in re.findall(r"'(\w+)': (\d+)", m.group(3))}
+        out[m.group(1)] = {"successes": int(m.group(2)), "moved": moved, "median": m.group(4), "near": int(m.group(5))}
+    return out
+
+
+def _same_trials_as_the_lbm_check(table: str) -> pd.Series:
+    diag = pd.read_parquet(DOCS / "miniature" / "v4" / table)
     lbm = pd.read_parquet(DOCS / "miniature" / "v4" / "lbm_pretraining_tasks.parquet")
     lbm = lbm[lbm["task"] == "mug_on_plate"].sort_values("trial")
-    n = diag.groupby("policy")["success"].sum()
-    for policy in ("two_task", "single_task"):
-        g = diag[diag["policy"] == policy].sort_values("trial")
+    for policy, g in diag.groupby("policy"):
+        g = g.sort_values("trial")
         assert len(g) == 20 and (g["seed"].to_numpy() == lbm["seed"].to_numpy()).all(), policy
-    doc = _doc()
-    assert (f"single-task {int(n['single_task'])} of 20, two-task {int(n['two_task'])} of 20, the v4 LBM "
-            f"{int(lbm['success'].sum())} of 20, on the same trials") in doc
-    # the cut-offs: a reference of at least 3, and two-task neither >= 3 nor <= 1 reads inconclusive
-    assert n["single_task"] >= 3 and 1 < n["two_task"] < 3 and "**inconclusive**" in doc
-    moves = (DOCS / "miniature" / "v4" / "diagnostic_which_object_moves.txt").read_text()
-    for name, median in (("two_task", "7.4"), ("lbm", "5.8"), ("single_mug_on_plate", "1.2")):
-        assert re.search(rf"{name}\.safetensors:.*\n.*median {median},", moves), name
+    return pd.concat([diag.groupby("policy")["success"].sum(), pd.Series({"lbm": int(lbm["success"].sum())})])
 
 
-def test_v4_diagnostic_apple_replay_is_quoted() -> None:
-    text = (DOCS / "miniature" / "v4" / "diagnostic_which_object_moves_apple.txt").read_text()
-    med = {name: re.search(rf"{name}\.safetensors:.*\n.*median ([\d.]+), within 2 cm in (\d+) of 20", text).groups()
-           for name in ("two_task", "lbm")}
-    assert (f"median of {med['two_task'][0]} cm, within 2 cm in {'none' if med['two_task'][1] == '0' else med['two_task'][1]}"
-            f" of the 20 trials (LBM {med['lbm'][0]} cm, {'none' if med['lbm'][1] == '0' else med['lbm'][1]};") in _doc()
+def test_v4_two_task_diagnostic_is_its_table_and_replays() -> None:
+    n = _same_trials_as_the_lbm_check("diagnostic_mug_on_plate.parquet")
+    mug, apple = _replay("diagnostic_which_object_moves.txt"), _replay("diagnostic_which_object_moves_apple.txt")
+    for stem, policy in (("two_task", "two_task"), ("single_mug_on_plate", "single_task"), ("lbm", "lbm")):
+        assert mug[stem]["successes"] == n[policy], stem  # the replay is the evaluated policy
+    cut = _section("Cut-offs (added after a review", "**The diagnostic's result**")
+    assert "committed at 11:21:28 UTC" in cut and "treat these cut-offs as not blind" in cut
+    assert ("If the single-task run succeeds in fewer than 3 of 20, the diagnostic cannot separate anything "
+            "(inconclusive). Otherwise: two-task at least 3 of 20 reads \"the number of tasks\"; two-task at most "
+            "1 of 20 with the apple moved over 5 cm in at least 3 trials reads \"same-scene confusion\"") in cut
+    result = _section("**The diagnostic's result**", "**A capacity diagnostic")
+    assert (f"single-task {n['single_task']} of 20, two-task {n['two_task']} of 20, the v4 LBM {n['lbm']} of 20, "
+            "on the same trials") in result
+    reading = ("**inconclusive**" if n["single_task"] < 3 or not (n["two_task"] >= 3 or (
+        n["two_task"] <= 1 and mug["two_task"]["moved"].get("apple", 0) >= 3)) else "a reading")
+    assert f"By the cut-offs: {reading}" in result
+    t, lb, st = mug["two_task"], mug["lbm"], mug["single_mug_on_plate"]
+    assert (f"moved the apple over 5 cm in {t['moved']['apple']} trial (LBM {lb['moved']['apple']}, single-task "
+            f"{st['moved']['apple']})") in result
+    assert (f"median {t['median']} cm, within 2 cm in {t['near']} trials; LBM {lb['median']} cm and {lb['near']}; "
+            f"single-task {st['median']} cm and {st['near']})") in result
+    assert f"moves the mug in {t['moved']['mug']} trials (LBM {lb['moved']['mug']}, single-task {st['moved']['mug']})" in result
+    none = {k: "none" if v["near"] == 0 else str(v["near"]) for k, v in apple.items()}
+    assert (f"median of {apple['two_task']['median']} cm, within 2 cm in {none['two_task']} of the 20 trials "
+            f"(LBM {apple['lbm']['median']} cm, {none['lbm']};") in result
 
 
 def test_v4_capacity_diagnostic_is_its_table_and_replay() -> None:
-    diag = pd.read_parquet(DOCS / "miniature" / "v4" / "diagnostic_wide_mug_on_plate.parquet")
-    n = diag.groupby("policy")["success"].sum()
-    text = (DOCS / "miniature" / "v4" / "diagnostic_wide_which_object_moves.txt").read_text()
-    near = {name: re.search(rf"{name}\.safetensors:.*\n.*median ([\d.]+), within 2 cm in (\d+) of 20", text).groups()
-            for name in ("single_wide", "two_task_wide")}
-    doc = _doc()
-    assert (f"the wide single-task policy came within 2 cm of the mug in {near['single_wide'][1]} of 20 trials "
-            f"(median {near['single_wide'][0]} cm) and succeeded in {int(n['single_task_wide'])}; the wide two-task "
-            f"policy within 2 cm in {near['two_task_wide'][1]} of 20 (median {near['two_task_wide'][0]} cm) and "
-            f"succeeded in {int(n['two_task_wide'])}") in doc
-    # the cut-offs: the wide single-task reference >= 10 within 2 cm, the two-task <= 6 reads "not the width"
-    assert int(near["single_wide"][1]) >= 10 and int(near["two_task_wide"][1]) <= 6 and '**"not the width"**' in doc
+    n = _same_trials_as_the_lbm_check("diagnostic_wide_mug_on_plate.parquet")
+    r = _replay("diagnostic_wide_which_object_moves.txt")
+    assert r["single_wide"]["successes"] == n["single_task_wide"] and r["two_task_wide"]["successes"] == n["two_task_wide"]
+    cut = _section("**A capacity diagnostic, stated before its results**", "**The capacity diagnostic's result**")
+    assert ("the wide single-task policy must come within 2 cm of the mug in at least 10 of 20 trials" in cut
+            and "within 2 cm in at least 10 of 20 reads \"capacity\"" in cut and "in at most 6 reads \"not the width\"" in cut)
+    result = _section("**The capacity diagnostic's result**", "### v4 (")
+    sw, tw = r["single_wide"], r["two_task_wide"]
+    assert (f"the wide single-task policy came within 2 cm of the mug in {sw['near']} of 20 trials "
+            f"(median {sw['median']} cm) and succeeded in {n['single_task_wide']}; the wide two-task "
+            f"policy within 2 cm in {tw['near']} of 20 (median {tw['median']} cm) and "
+            f"succeeded in {n['two_task_wide']}") in result
+    reading = ("inconclusive" if sw["near"] < 10 else "capacity" if tw["near"] >= 10
+               else "not the width" if tw["near"] <= 6 else "inconclusive")
+    assert f'By the cut-offs: **"{reading}"**' in result
+
+
+def test_where_it_stands_names_the_one_fraction_where_finetuned_succeeded_more() -> None:
+    top = _section("**Where it stands", "## Design")
+    more = []
+    for v, tasks in (("v2", V4_TABLES), ("v3", ["mug_on_coaster"]), ("v4", V4_TABLES)):
+        for task in tasks:
+            s = _successes(f"{v}/{task}_rollouts.parquet")
+            more += [(v, task, p, s[f"finetuned_{p}"], s[f"single_task_{p}"]) for p in FRACTIONS
+                     if s[f"finetuned_{p}"] > s[f"single_task_{p}"]]
+    assert more == [("v2", "carrot_in_blue_bin", 10, 13, 11)]
+    assert "but one (v2 carrot 10 %: 13 against 11, undecided)" in top
+    assert _lai("v2/compare_by_fraction.txt", "carrot_in_blue_bin")[0.1] == ("", None)
