@@ -70,6 +70,11 @@ class NoiseSchedule:
         -------
         torch.Tensor
             (num_train_steps,) float32 weights in (0, 1].
+
+        Raises
+        ------
+        ValueError
+            When `gamma` is not positive.
         """
         if gamma <= 0:
             raise ValueError(f"the min-SNR cap must be positive, got {gamma}")

@@ -282,9 +282,11 @@ def test_ray_cluster_by_address_on_loopback_with_resume(tmp_path, monkeypatch):
 
         if ray.is_initialized():
             ray.shutdown()
-        os.killpg(head.pid, signal.SIGTERM)  # our own process group only
         try:
+            os.killpg(head.pid, signal.SIGTERM)  # our own process group only
             head.wait(timeout=30)
+        except ProcessLookupError:
+            pass  # the head had already exited (the skip above): nothing left to end
         except subprocess.TimeoutExpired:
             os.killpg(head.pid, signal.SIGKILL)
         time.sleep(2)
