@@ -62,16 +62,10 @@ def _v2_section(task: str) -> str:
 
 
 def _welch(table: str, task: str, condition: str = "nominal") -> dict[float, tuple[str, float]]:
-    """Data fraction -> (decision symbol, Welch p) of the pair in each fraction's task-completion
-    group of a `compare --by domain,condition,data_fraction` text output under docs/miniature/."""
-    text = re.sub(r"\s+", " ", (DOCS / "miniature" / table).read_text())
-    out = {}
-    head = rf"task completion · domain=sim, condition={condition}, data_fraction=([\d.]+), task={task}\b"
-    for m in re.finditer(head, text):
-        w = re.compile(r"\S+ ([<>~]) \S+ \(welch, α=0\.05; p=([0-9.e+-]+)\)").search(text, m.end())
-        assert w is not None
-        out[float(m.group(1))] = (w.group(1), float(w.group(2)))
-    return out
+    """Data fraction -> (decision symbol ">" or "~", Welch p) of the pair in each fraction's
+    task-completion group of a `compare --by domain,condition,data_fraction` text output under
+    docs/miniature/ (see `_decisions`)."""
+    return {f: (">" if winner else "~", p) for f, (winner, p) in _welch_winner(table, task, condition).items()}
 
 
 def _welch_p(task: str, condition: str = "nominal") -> dict[float, float]:
