@@ -23,8 +23,9 @@ import pandas as pd
 from lbmstats.errors import UserError
 from lbmstats.schema import read_rollouts, write_rollouts
 
+ROLLOUT_KEY = ["policy", "domain", "task", "condition", "trial"]  # one rollout per policy and trial
 TRIAL_KEY = ["domain", "task", "condition", "trial", "seed"]  # `lbmstats compare` pairs rows by trial
-FINETUNED, SINGLE_TASK = re.compile(r"finetuned_(\d+)"), re.compile(r"single_task_(\d+)")
+FINETUNED, SINGLE_TASK = re.compile(r"finetuned_\d+"), re.compile(r"single_task_\d+")
 
 
 def _check_side(df: pd.DataFrame, side: str) -> set[tuple[object, ...]]:
@@ -34,7 +35,7 @@ def _check_side(df: pd.DataFrame, side: str) -> set[tuple[object, ...]]:
         raise ValueError(f"the {side} rows have no task_version column; rows of unknown version do not pair")
     if (df["status"] != "ok").any():
         raise ValueError(f"the {side} rows include rollouts whose status is not ok; they would leave pairs out")
-    if df.duplicated(["policy", *TRIAL_KEY[:4]]).any():
+    if df.duplicated(ROLLOUT_KEY).any():
         raise ValueError(f"a {side} policy has two rollouts of one trial (the same table given twice?)")
     trials = None
     for policy, g in df.groupby("policy", sort=True):
@@ -86,11 +87,11 @@ def swap_baseline(run: pd.DataFrame, baselines: list[pd.DataFrame]) -> pd.DataFr
     if len(versions) != 1:
         raise ValueError(f"the tables hold task versions {sorted(map(str, versions))}; rows of "
                          "different versions do not pair")
-    pcts = [{FINETUNED.fullmatch(str(p)).group(1) for p in finetuned["policy"]},  # type: ignore[union-attr]
-            {SINGLE_TASK.fullmatch(str(p)).group(1) for p in single["policy"]}]  # type: ignore[union-attr]
-    if pcts[0] != pcts[1]:
-        raise ValueError(f"the run's finetuned fractions {sorted(pcts[0], key=int)} are not the baseline's "
-                         f"single-task fractions {sorted(pcts[1], key=int)}")
+    ft_pcts = set(finetuned["policy"].astype(str).str.removeprefix("finetuned_").astype(int))
+    st_pcts = set(single["policy"].astype(str).str.removeprefix("single_task_").astype(int))
+    if ft_pcts != st_pcts:
+        raise ValueError(f"the run's finetuned fractions {sorted(ft_pcts)} are not the baseline's "
+                         f"single-task fractions {sorted(st_pcts)}")
     return pd.concat([finetuned, single], ignore_index=True)
 
 

@@ -181,7 +181,7 @@ V4_TABLES = {"mug_on_coaster": "v4/mug_on_coaster_rollouts.parquet",
 def _v4_section() -> str:
     doc = _doc()
     start = doc.index(V4_SECTION)
-    return doc[start:doc.index("The earlier measurements (task version 1", start)]
+    return doc[start:doc.index("### After v4", start)]
 
 
 def _decisions(table: str, task: str, metric: str, condition: str = "nominal") -> dict[float, tuple[str, str]]:
@@ -365,7 +365,7 @@ def test_v4_capacity_diagnostic_is_its_table_and_replay() -> None:
     cut = _section("**A capacity diagnostic, stated before its results**", "**The capacity diagnostic's result**")
     assert ("the wide single-task policy must come within 2 cm of the mug in at least 10 of 20 trials" in cut
             and "within 2 cm in at least 10 of 20 reads \"capacity\"" in cut and "in at most 6 reads \"not the width\"" in cut)
-    result = _section("**The capacity diagnostic's result**", "### v4 (")
+    result = _section("**The capacity diagnostic's result**", "### History")
     sw, tw = r["single_wide"], r["two_task_wide"]
     assert (f"the wide single-task policy came within 2 cm of the mug in {sw['near']} of 20 trials "
             f"(median {sw['median']} cm) and succeeded in {n['single_task_wide']}; the wide two-task "
@@ -387,3 +387,42 @@ def test_where_it_stands_names_the_one_fraction_where_finetuned_succeeded_more()
     assert more == [("v2", "carrot_in_blue_bin", 10, 13, 11)]
     assert "but one (v2 carrot 10 %: 13 against 11, undecided)" in top
     assert _lai("v2/compare_by_fraction.txt", "carrot_in_blue_bin")[0.1] == ("", None)
+
+
+def _letters(table: str, task: str, condition: str = "nominal") -> dict[str, str]:
+    """Policy -> CLD letters in the success group of one task of a `compare --by domain,condition` text."""
+    text = (DOCS / "miniature" / table).read_text()
+    start = text.index(f"success · domain=sim, condition={condition}, task={task}")
+    block = text[start:text.index("\n\n", start)]
+    return {m.group(1): m.group(2) for m in re.finditer(r"^(\w+)\s+│.*│ (\w+)\s*$", block, re.M)}
+
+
+def test_v4_letters_funnel_and_physical_shift_are_the_outputs() -> None:
+    section = _v4_section()
+    mug, carrot = (_letters("v4/compare_all.txt", t) for t in V4_TABLES)
+    assert len(mug) == len(carrot) == 8
+    assert mug["single_task_100"] == "a" and {v for k, v in mug.items() if k != "single_task_100"} == {"b"}
+    assert "mug, single-task 100 % `a` and every other policy `b`" in section
+    assert (carrot["single_task_100"], carrot["finetuned_10"], carrot["finetuned_50"], carrot["finetuned_100"]) == (
+        "a", "d", "abcd", "abcd")
+    assert "carrot, single-task 100 % `a`, finetuned 10 % `d`, finetuned 50 % and 100 % `abcd`" in section
+    summary = (DOCS / "miniature" / "v4" / "summary.md").read_text()
+    funnel = {}
+    for task in V4_TABLES:
+        block = summary[summary.index(f"{task}, nominal:"):]
+        for policy in ("finetuned_100", "single_task_100"):
+            row = re.search(rf"^\| {policy} \| 100 \| ([\d.]+) \| ([\d.]+) \| ([\d.]+) \|", block, re.M)
+            funnel[task, policy] = " / ".join(row.groups())
+    assert (f"mug finetuned {funnel['mug_on_coaster', 'finetuned_100']} against single-task "
+            f"{funnel['mug_on_coaster', 'single_task_100']}; carrot {funnel['carrot_in_blue_bin', 'finetuned_100']} "
+            f"against {funnel['carrot_in_blue_bin', 'single_task_100']}") in section
+    shift = {t: _successes(table, "physical_shift") for t, table in V4_TABLES.items()}
+    ranges = {t: f"{min(s.values())}-{max(s.values())}" for t, s in shift.items()}
+    assert f"success undecided everywhere (mug {ranges['mug_on_coaster']}, carrot {ranges['carrot_in_blue_bin']} of 100)" in section
+    assert all(w == "" for t in V4_TABLES for w, _ in _lai("v4/compare_by_fraction.txt", t, "physical_shift").values())
+
+
+def test_v4_single_task_comparison_counts_its_decided_tests() -> None:
+    decided = sum(bool(w) for t in V4_TABLES for c in ("nominal", "physical_shift")
+                  for w, _ in _lai("v4/compare_single_task_v2_v4.txt", t, c).values())
+    assert decided == 3 and "16 Lai tests" in _v4_section() and "the other 13 are undecided" in _v4_section()

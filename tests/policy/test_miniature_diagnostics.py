@@ -134,3 +134,18 @@ def test_swap_baseline_cli_writes_the_table_or_one_error_line(tmp_path, capsys) 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("miniature_swap_baseline: error:") and "missing.parquet" in err[0]
     assert not (tmp_path / "x.parquet").exists()
+
+
+def test_relabel_prefixes_one_kind_of_each_run_and_refuses_bad_runs() -> None:
+    mod = _load("miniature_relabel")
+    v3, v2_mug, _, _ = _tables()
+    out = mod.relabel("single_task", [("v2", v2_mug), ("v3", v3)])
+    assert sorted(out["policy"].unique()) == sorted(f"{v}_single_task_{p}" for v in ("v2", "v3") for p in (10, 25, 50, 100))
+    assert len(out) == 1600 and (out.groupby("policy").size() == 200).all()
+    with pytest.raises(ValueError, match="own prefix"):
+        mod.relabel("finetuned", [("a", v3), ("a", v2_mug)])
+    with pytest.raises(ValueError, match="no finetuned"):
+        mod.relabel("finetuned", [("a", v3), ("b", v2_mug[v2_mug["policy"].str.startswith("single")])])
+    with pytest.raises(ValueError, match="KIND"):
+        mod.relabel("lbm", [("a", v3)])
+    assert mod.main(["single_task", "out.parquet"]) == 2  # usage
