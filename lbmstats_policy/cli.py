@@ -114,6 +114,9 @@ def train(
     cameras: Annotated[Optional[list[str]], typer.Option("--cameras", help="cameras to condition on (comma list)")] = None,
     image_size: Annotated[Optional[str], typer.Option(help="WxH (width x height, pixels) of the demos' images; default: read from the demos")] = None,
     language: Annotated[bool, typer.Option("--language/--no-language")] = True,
+    lang_conditioning: Annotated[Optional[str], typer.Option(
+        help="how the instruction enters: concat (joins the state in the observation MLP) or add (its own "
+             "embedding added to the conditioning vector); default concat, or the --init checkpoint's")] = None,
     inference_steps: Annotated[int, typer.Option(min=1)] = 10,
     low_motion_filter: Annotated[bool, typer.Option("--low-motion-filter/--no-low-motion-filter")] = True,
     weights: Annotated[Optional[list[str]], typer.Option("--weights", help="TASK=WEIGHT batch balance")] = None,
@@ -131,18 +134,19 @@ def train(
         _train(data, out, _split(tasks), init, steps, batch_size, lr, warmup, seed, threads, preset, objects,
                _split(cameras), _parse_size(image_size), language, inference_steps, low_motion_filter,
                _parse_weights(weights), plot, save_every, min_snr_gamma, parametrization, normalizer,
-               episodes, state_every)
+               episodes, state_every, lang_conditioning)
     except (UserError, ValueError) as exc:
         _fail(str(exc))
 
 
 def _train(data, out, tasks, init, steps, batch_size, lr, warmup, seed, threads, preset, objects, cameras,
            image_size, language, inference_steps, low_motion_filter, weights, plot, save_every=0, min_snr_gamma=5.0,
-           parametrization="x0", normalizer=None, episodes=None, state_every=0) -> None:  # noqa: ANN001
+           parametrization="x0", normalizer=None, episodes=None, state_every=0,
+           lang_conditioning=None) -> None:  # noqa: ANN001
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from .checkpoint import load_checkpoint, save_checkpoint
-    from .config import PRESETS, PolicyConfig
+    from .config import LANG_CONDITIONINGS, PRESETS, PolicyConfig
     from .plot import loss_curve_png
     from .train import NORMALIZER_MODES, TrainConfig, state_path_for
     from .train import train as run_train
@@ -156,6 +160,11 @@ def _train(data, out, tasks, init, steps, batch_size, lr, warmup, seed, threads,
     all_episodes = _read_demos(data)
     episodes, fractions = _first_episodes(all_episodes, episodes, tasks)
     init_ck = load_checkpoint(init) if init else None
+    if lang_conditioning is not None and lang_conditioning not in LANG_CONDITIONINGS:
+        raise UserError(f"--lang-conditioning must be one of {', '.join(LANG_CONDITIONINGS)}, got {lang_conditioning!r}")
+    if init_ck is not None and lang_conditioning not in (None, init_ck.config.lang_conditioning):
+        raise UserError(f"{init}: the init checkpoint uses --lang-conditioning {init_ck.config.lang_conditioning}; "
+                        f"a finetune keeps its init's architecture (drop --lang-conditioning {lang_conditioning})")
     objects_dim = 0
     if objects:
         first = episodes[0].obs.get("objects")
@@ -176,7 +185,7 @@ def _train(data, out, tasks, init, steps, batch_size, lr, warmup, seed, threads,
                             f"images are {format_image_size(have)}")
     cfg = PolicyConfig(objects_dim=objects_dim, cameras=tuple(cameras), image_size=image_size or (64, 64),
                        use_language=language, num_inference_steps=inference_steps, parametrization=parametrization,
-                       **PRESETS[preset])
+                       lang_conditioning=lang_conditioning or "concat", **PRESETS[preset])
     tcfg = TrainConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=min(warmup, steps), seed=seed,
                        threads=threads, low_motion_filter=low_motion_filter, weights=weights,
                        min_snr_gamma=min_snr_gamma, normalizer=normalizer)

@@ -8,6 +8,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 
+LANG_CONDITIONINGS = ("concat", "add")
+
+
 @dataclass
 class PolicyConfig:
     """Sizes of the DiT policy and the data windows it sees.
@@ -31,6 +34,9 @@ class PolicyConfig:
     use_language: bool = True
     lang_dim: int = 384  # MiniLM-L6 sentence embedding size
     lang_proj_dim: int = 64
+    # how the instruction enters: "concat" (its projection joins the state in the observation MLP) or
+    # "add" (its own embedding, layer-normed, added to the conditioning vector as DiT adds a class label)
+    lang_conditioning: str = "concat"
     d_model: int = 128
     n_layers: int = 4
     n_heads: int = 4
@@ -53,6 +59,9 @@ class PolicyConfig:
             raise ValueError(f"n_action_steps must be in [1, horizon={self.horizon}]")
         if self.parametrization not in ("eps", "x0"):
             raise ValueError(f"parametrization must be 'eps' or 'x0', got {self.parametrization!r}")
+        if self.lang_conditioning not in LANG_CONDITIONINGS:
+            raise ValueError(f"lang_conditioning must be one of {', '.join(LANG_CONDITIONINGS)}, "
+                             f"got {self.lang_conditioning!r}")
         if self.image_encoder not in ("conv", "clip"):
             raise ValueError(f"image_encoder must be 'conv' or 'clip', got {self.image_encoder!r}")
 

@@ -106,7 +106,11 @@ class ClipImageEncoder(nn.Module):
 
 
 class ObsEncoder(nn.Module):
-    """Concatenate state, per-camera image features and projected language; MLP to d_model."""
+    """Concatenate state, per-camera image features and projected language; MLP to d_model.
+
+    With ``lang_conditioning="add"`` the instruction skips the MLP: its own embedding (linear,
+    layer norm, MLP) is added to the MLP's output, so it reaches every block's adaLN modulation
+    and the observation token directly, as DiT conditions on a class label."""
 
     def __init__(self, cfg: PolicyConfig) -> None:
         super().__init__()
@@ -121,11 +125,16 @@ class ObsEncoder(nn.Module):
             # which camera a feature came from: a learned per-camera offset
             self.cam_emb = nn.Parameter(torch.zeros(len(cfg.cameras), cfg.image_feat_dim))
             n_in += cfg.n_obs_steps * len(cfg.cameras) * cfg.image_feat_dim
+        d = cfg.d_model
         self.lang: nn.Module | None = None
-        if cfg.use_language:
+        self.lang_emb: nn.Module | None = None
+        if cfg.use_language and cfg.lang_conditioning == "concat":
             self.lang = nn.Linear(cfg.lang_dim, cfg.lang_proj_dim)
             n_in += cfg.lang_proj_dim
-        d = cfg.d_model
+        elif cfg.use_language:
+            # the MiniLM vector is unit-norm (entries ~0.05): the layer norm puts its projection on the
+            # scale of the state features, so that the instruction is not a small term to learn around
+            self.lang_emb = nn.Sequential(nn.Linear(cfg.lang_dim, d), nn.LayerNorm(d), nn.SiLU(), nn.Linear(d, d))
         self.mlp = nn.Sequential(nn.Linear(n_in, d), nn.SiLU(), nn.Linear(d, d))
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -153,4 +162,7 @@ class ObsEncoder(nn.Module):
             parts.append(feat.reshape(b, -1))
         if self.lang is not None:
             parts.append(self.lang(obs["lang"]))
-        return self.mlp(torch.cat(parts, dim=-1))
+        cond = self.mlp(torch.cat(parts, dim=-1))
+        if self.lang_emb is not None:
+            cond = cond + self.lang_emb(obs["lang"])
+        return cond

@@ -216,3 +216,20 @@ def test_preset_sets_the_model_size_and_an_unknown_one_is_one_line(tmp_path, dem
     assert (cfg.d_model, cfg.n_layers, cfg.n_heads) == (WIDE["d_model"], WIDE["n_layers"], WIDE["n_heads"])
     err = _one_line_error(runner.invoke(app, ["train", "--data", str(demos), "-o", str(out), "--preset", "huge"]))
     assert "huge" in err and "wide" in err
+
+
+def test_lang_conditioning_is_stored_and_a_finetune_keeps_its_inits(tmp_path, demos) -> None:
+    base = ["--data", str(demos), "--steps", "1", "--batch-size", "4", "--threads", "1", "--no-low-motion-filter"]
+    add = tmp_path / "add.safetensors"
+    res = runner.invoke(app, ["train", *base, "-o", str(add), "--lang-conditioning", "add"])
+    assert res.exit_code == 0, res.output
+    assert load_checkpoint(add).config.lang_conditioning == "add"
+    ft = tmp_path / "ft.safetensors"
+    res = runner.invoke(app, ["train", *base, "-o", str(ft), "--init", str(add)])
+    assert res.exit_code == 0, res.output
+    assert load_checkpoint(ft).config.lang_conditioning == "add"
+    err = _one_line_error(runner.invoke(app, ["train", *base, "-o", str(ft), "--init", str(add),
+                                              "--lang-conditioning", "concat"]))
+    assert "init checkpoint uses --lang-conditioning add" in err
+    err = _one_line_error(runner.invoke(app, ["train", *base, "-o", str(ft), "--lang-conditioning", "film"]))
+    assert "film" in err and "concat, add" in err

@@ -278,6 +278,28 @@ def test_dit_depends_on_observation_and_step() -> None:
     assert (net.dit(x, torch.tensor([3, 3]), obs3) - base).abs().max() > 1e-4
 
 
+
+@pytest.mark.parametrize("mode", ["concat", "add"])
+def test_dit_depends_on_the_instruction_in_either_conditioning(mode: str) -> None:
+    torch.manual_seed(2)
+    cfg = _tiny_cfg(lang_conditioning=mode)
+    net = DiTNoisePredictor(cfg)
+    assert (net.obs_encoder.lang is not None) == (mode == "concat")
+    assert (net.obs_encoder.lang_emb is not None) == (mode == "add")
+    obs = _obs(cfg, 2)
+    other = dict(obs, lang=torch.roll(obs["lang"], 1, dims=-1))
+    # the instruction moves the conditioning vector from the start (only the adaLN layers start at zero)
+    gap = (net.condition(other) - net.condition(obs)).norm(dim=-1)
+    assert (gap > 1e-3).all()
+    if mode == "add":  # the layer norm puts the instruction on the state's scale, not ~0.03 per feature
+        emb = net.obs_encoder.lang_emb[:2](obs["lang"])
+        assert torch.allclose(emb.std(dim=-1, unbiased=False), torch.ones(2), atol=1e-3)
+
+
+def test_an_unknown_lang_conditioning_is_refused() -> None:
+    with pytest.raises(ValueError, match="lang_conditioning"):
+        PolicyConfig(lang_conditioning="film")
+
 # ---------------------------------------------------------------- EMA
 def test_ema_update_rule() -> None:
     lin = torch.nn.Linear(2, 2)
