@@ -7,7 +7,6 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-
 LANG_CONDITIONINGS = ("concat", "add")
 
 

@@ -426,3 +426,38 @@ def test_v4_single_task_comparison_counts_its_decided_tests() -> None:
     decided = sum(bool(w) for t in V4_TABLES for c in ("nominal", "physical_shift")
                   for w, _ in _lai("v4/compare_single_task_v2_v4.txt", t, c).values())
     assert decided == 3 and "16 Lai tests" in _v4_section() and "the other 13 are undecided" in _v4_section()
+
+
+def _instruction_check_summaries() -> dict[tuple[str, str], dict[str, float]]:
+    """(pair, policy) -> d_I, d_N, err, R and the nearer count, from the committed check's output."""
+    out: dict[tuple[str, str], dict[str, float]] = {}
+    pair = ""
+    for line in (DOCS / "miniature" / "v4" / "instruction_check.txt").read_text().splitlines():
+        if m := re.match(r"(\w+) vs (\w+), 20 trials", line):
+            pair = f"{m[1]}/{m[2]}"
+        m = re.match(r"(\S+)\.safetensors: d_I ([\d.]+), d_N ([\d.]+), err ([\d.]+); R = d_I / d_E = ([\d.]+); "
+                     r"\w+'s instruction ends nearer the \w+ in (\d+) of 20", line)
+        if m:
+            out[(pair, m[1])] = dict(zip(("d_I", "d_N", "err", "R", "nearer"), map(float, m.groups()[1:])))
+    return out
+
+
+def test_instruction_check_table_is_the_scripts_output() -> None:
+    got = _instruction_check_summaries()
+    rows = {("v4 LBM", "mug / apple"): ("mug_on_plate/apple_on_plate", "lbm"),
+            ("two-task (small)", "mug / apple"): ("mug_on_plate/apple_on_plate", "two_task"),
+            ("two-task (wide)", "mug / apple"): ("mug_on_plate/apple_on_plate", "two_task_wide"),
+            ("v4 LBM", "red block / tower"): ("red_block_on_shelf/build_tower", "lbm")}
+    doc = _doc()
+    for (policy, pair), key in rows.items():
+        v = got[key]
+        row = (f"| {policy} | {pair} | {v['d_I']:.2f} | {v['d_N']:.2f} | {v['err']:.2f} | {v['R']:.2f} | "
+               f"{int(v['nearer'])} of 20 |")
+        assert row in doc, f"miniature.md's instruction-check table lacks {row!r}"
+    # the readings follow from the stated cut-offs (at most 0.2 barely, at least 0.5 used, else partly)
+    assert 0.2 < got[rows[("v4 LBM", "mug / apple")]]["R"] < 0.5 and "v4 LBM reads **\"partly used\"**" in doc
+    assert got[rows[("v4 LBM", "red block / tower")]]["R"] <= 0.2 and "\"barely used\" on the shelf pair" in doc
+    # the post-hoc single-task references quoted in the text
+    single = got[("mug_on_plate/apple_on_plate", "single_mug_on_plate")], got[("mug_on_plate/apple_on_plate", "single_wide")]
+    assert (f"give d_N {single[0]['d_N']:.1f} and {single[1]['d_N']:.1f} and err {single[0]['err']:.1f} and "
+            f"{single[1]['err']:.1f} cm") in doc

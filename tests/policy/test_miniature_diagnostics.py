@@ -149,3 +149,55 @@ def test_relabel_prefixes_one_kind_of_each_run_and_refuses_bad_runs() -> None:
     with pytest.raises(ValueError, match="KIND"):
         mod.relabel("lbm", [("a", v3)])
     assert mod.main(["single_task", "out.parquet"]) == 2  # usage
+
+
+def test_instruction_check_distances_read_only_the_tcp_positions() -> None:
+    from lbmstats.action_observation import ACTION_DIM, GRIPPERS, LEFT_ROT, RIGHT_POS
+
+    mod = _load("miniature_instruction_check")
+    a = np.zeros((4, ACTION_DIM))
+    b = a.copy()
+    b[:, LEFT_ROT] = 1.0  # rotations and grippers do not count
+    b[:, GRIPPERS] = 0.04
+    assert mod.tcp_distance(a, b) == 0.0
+    b[:, RIGHT_POS.start] = [0.0, 0.1, 0.2, 0.3]  # right x: the mean over steps of the 6-D distance
+    assert mod.tcp_distance(a, b) == pytest.approx(0.15)
+    a[-1, RIGHT_POS] = (0.5, -0.1, 0.1)
+    assert mod.nearest_arm_distance(a, np.array([0.5, -0.1, 0.2])) == pytest.approx(0.1)  # right arm, last step
+
+
+def test_two_tasks_of_one_scene_start_from_the_same_state_at_a_trial_seed() -> None:
+    # what the instruction check relies on: only the instruction tells mug_on_plate from apple_on_plate
+    env_mod = pytest.importorskip("lbmstats_sim.env")
+    from lbmstats_sim.rollout import trial_seed
+
+    seed = trial_seed(0, 3)
+    mug, _ = env_mod.LbmSimEnv("mug_on_plate", "nominal").reset(seed=seed)
+    apple, _ = env_mod.LbmSimEnv("apple_on_plate", "nominal").reset(seed=seed)
+    assert np.array_equal(mug["objects"], apple["objects"]) and np.array_equal(mug["proprio"], apple["proprio"])
+    assert mug["instruction"] != apple["instruction"]
+
+
+def test_instruction_check_pairs_the_noise_so_a_policy_without_language_has_no_instruction_effect(
+        tmp_path, capsys) -> None:
+    pytest.importorskip("lbmstats_sim.env")
+    from typer.testing import CliRunner
+
+    from lbmstats_policy.cli import app
+    from lbmstats_sim.demos import record_demos, write_episodes
+    from lbmstats_sim.policy import ExpertFactory
+
+    mod = _load("miniature_instruction_check")
+    demos = tmp_path / "demos.parquet"
+    write_episodes(demos, record_demos("mug_on_plate", 1, 100000, ExpertFactory()))
+    ckpt = tmp_path / "blind.safetensors"
+    res = CliRunner().invoke(app, ["train", "--data", str(demos), "-o", str(ckpt), "--steps", "30", "--batch-size", "8",
+                                   "--threads", "1", "--no-language", "--no-low-motion-filter"])
+    assert res.exit_code == 0, res.output
+    mod.main("mug_on_plate", "apple_on_plate", 1, [str(ckpt)])
+    summary = capsys.readouterr().out.strip().splitlines()[-1]
+    assert summary.startswith("blind.safetensors: d_I 0.00, d_N ") and "R = d_I / d_E = 0.00" in summary
+    d_n = float(summary.split("d_N ")[1].split(",")[0])
+    assert d_n > 0  # different noises do move its chunks: the zero above is the pairing, not a dead policy
+    with pytest.raises(SystemExit, match="different scenes"):
+        mod.main("mug_on_plate", "lemon_in_red_bin", 1, [str(ckpt)])
