@@ -21,6 +21,10 @@ TASK's instruction against the expert's TASK chunk). The reading (docs/miniature
 instruction reach the actions?") is R = median over trials of d_I / median of d_E. Also printed,
 descriptive: in how many trials the chunk under OTHER's instruction ends nearer (either arm's
 TCP, last chunk step) to OTHER's object than the chunk under TASK's instruction does.
+
+The policy picks its normaliser by instruction; for a checkpoint with one normaliser per task,
+d_I therefore includes the change of normaliser (the miniature's station and workspace
+checkpoints have one for all tasks). The same noise seeds 0 .. NOISE-1 serve every trial.
 """
 
 from __future__ import annotations

@@ -201,3 +201,24 @@ def test_instruction_check_pairs_the_noise_so_a_policy_without_language_has_no_i
     assert d_n > 0  # different noises do move its chunks: the zero above is the pairing, not a dead policy
     with pytest.raises(SystemExit, match="different scenes"):
         mod.main("mug_on_plate", "lemon_in_red_bin", 1, [str(ckpt)])
+
+
+def test_instruction_scale_splits_the_first_layer_at_the_state_language_boundary() -> None:
+    import torch
+
+    from lbmstats_policy.config import PolicyConfig
+    from lbmstats_policy.model import DiTNoisePredictor
+
+    mod = _load("miniature_instruction_scale")
+    torch.manual_seed(0)
+    net = DiTNoisePredictor(PolicyConfig(d_model=32, n_layers=1, n_heads=4, objects_dim=9, lang_proj_dim=8))
+    state, lang = torch.randn(5, 2, net.cfg.state_dim), torch.randn(2, net.cfg.lang_dim)
+    d_lang, d_state = mod.first_layer_terms(net, state, lang)
+    first = net.obs_encoder.mlp[0]  # the same terms from the layer itself, on the concatenated input
+    with torch.no_grad():
+        flat = state.reshape(5, -1)
+        by_lang = [first(torch.cat([flat[:1], net.obs_encoder.lang(lang[i:i + 1])], dim=-1)) for i in range(2)]
+        zeros = net.obs_encoder.lang(lang[:1]).expand(5, -1)
+        by_state = first(torch.cat([flat, zeros], dim=-1))
+    assert d_lang == pytest.approx((by_lang[0] - by_lang[1]).norm().item(), rel=1e-5)
+    assert d_state == pytest.approx((by_state - by_state.mean(0)).norm(dim=1).mean().item(), rel=1e-5)
