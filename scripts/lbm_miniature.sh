@@ -38,7 +38,8 @@ CAMPAIGN_SEED=${CAMPAIGN_SEED:-$SEED}  # evaluation campaign seed (trial seeds);
 THREADS=${THREADS:-1}             # torch threads per training process
 JOBS=${JOBS:-2}                   # trainings / evaluation workers at a time
 BATCH=${BATCH:-32}
-TRAIN_ARGS=${TRAIN_ARGS:-}        # extra `lbmstats-policy train` options
+TRAIN_ARGS=${TRAIN_ARGS:-}        # extra `lbmstats-policy train` options (every training)
+FT_ARGS=${FT_ARGS:-}              # extra options of the finetunes only (e.g. their own --lr)
 NORMALIZER=${NORMALIZER:-station} # one normaliser over all tasks; the finetunes inherit it
 ONLY=${ONLY:-}                    # "single": only record the target demos and train the single-task
                                   # policies (they need no LBM; start them while pretraining data records)
@@ -109,7 +110,7 @@ pids=()
 for target in ${TARGETS//,/ }; do
     for pct in ${FRACTIONS//,/ }; do
         train "$OUT/$target/finetuned_$pct.safetensors" --data "$OUT/demos_${target}_$TARGET_DEMOS.parquet" \
-            --episodes "$(episodes "$pct")" --steps "$FT_STEPS" --init "$OUT/lbm.safetensors" &
+            --episodes "$(episodes "$pct")" --steps "$FT_STEPS" --init "$OUT/lbm.safetensors" $FT_ARGS &
         pids+=($!)
         if [ "${#pids[@]}" -ge "$JOBS" ]; then wait "${pids[0]}"; pids=("${pids[@]:1}"); fi
     done
