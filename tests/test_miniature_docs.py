@@ -461,3 +461,56 @@ def test_instruction_check_table_is_the_scripts_output() -> None:
     single = got[("mug_on_plate/apple_on_plate", "single_mug_on_plate")], got[("mug_on_plate/apple_on_plate", "single_wide")]
     assert (f"give d_N {single[0]['d_N']:.1f} and {single[1]['d_N']:.1f} and err {single[0]['err']:.1f} and "
             f"{single[1]['err']:.1f} cm") in doc
+
+
+V5_TABLES = {"mug_on_coaster": "v5/mug_on_coaster_rollouts.parquet",
+             "carrot_in_blue_bin": "v5/carrot_in_blue_bin_rollouts.parquet"}
+
+
+def _v5_section() -> str:
+    return _section("### v5 (the instruction's own path)", "### History")
+
+
+def _pass_mark_rows(summary: str) -> dict[str, tuple[str, ...]]:
+    text = (DOCS / "miniature" / summary).read_text()
+    rows = {}
+    for task in V5_TABLES:  # the pass-mark table's A, B and passes columns
+        m = re.search(rf"^\| {task} \| nominal \|(?:[^|\n]*\|){{5}} (yes|no) \| (yes|no) \| (yes|no) \|$", text, re.M)
+        assert m is not None, (summary, task)
+        rows[task] = m.groups()
+    return rows
+
+
+def test_v5_success_counts_lai_stops_and_pass_mark_are_the_outputs() -> None:
+    section = _v5_section()
+    for task, table in V5_TABLES.items():
+        s = _successes(table)
+        phrase = f"`{task}`: finetuned {_counts(s, 'finetuned')}, single-task {_counts(s, 'single_task')}"
+        assert phrase in section, f"miniature.md does not quote v5's {task} successes: {phrase!r}"
+        key = ["policy", "condition", "trial"]
+        a, b = (pd.read_parquet(DOCS / "miniature" / t).sort_values(key) for t in (V4_TABLES[task], table))
+        assert (a["seed"].to_numpy() == b["seed"].to_numpy()).all(), f"v5's {task} trials are not v4's"
+    mug, carrot = (_lai("v5/compare_by_fraction.txt", t) for t in V5_TABLES)
+    assert [mug[f][0] for f in (0.1, 0.25)] == ["", ""]
+    assert f"single-task better at 50 % (pair {mug[0.5][1]}) and 100 % (pair {mug[1.0][1]})" in section
+    assert all(carrot[f][0] == f"single_task_{round(f * 100)}" for f in carrot)
+    stops = ", ".join(str(carrot[f][1]) for f in (0.1, 0.25, 0.5, 1.0))
+    assert f"single-task better at every fraction (pairs {stops} at" in section
+    assert all(not w.startswith("finetuned") for d in (mug, carrot) for w, _ in d.values())
+    rows = _pass_mark_rows("v5/summary.md")
+    assert rows == {"mug_on_coaster": ("no", "no", "no"), "carrot_in_blue_bin": ("no", "yes", "no")}
+    assert "**Pass mark: not met** on either target (A fails on both; B fails for mug and holds for carrot" in section
+
+
+def test_v5_lbm_check_and_instruction_check_are_the_outputs() -> None:
+    section = _v5_section()
+    n = {v: pd.read_parquet(DOCS / "miniature" / v / "lbm_pretraining_tasks.parquet") for v in ("v4", "v5")}
+    per = {v: t.groupby("task")["success"].sum() for v, t in n.items()}
+    assert f"{int(per['v5'].sum())} of 180 (v4: {int(per['v4'].sum())})" in section
+    assert (f"`mug_on_plate` {int(per['v5']['mug_on_plate'])} of 20 again, `apple_on_plate` "
+            f"{int(per['v5']['apple_on_plate'])}, `tray_on_pad` {int(per['v5']['tray_on_pad'])} "
+            f"(v4: {int(per['v4']['tray_on_pad'])})") in section
+    text = (DOCS / "miniature" / "v5" / "instruction_check.txt").read_text()
+    r = [float(x) for x in re.findall(r"^lbm\.safetensors: .*R = d_I / d_E = ([\d.]+);", text, re.M)]
+    assert len(r) == 2 and 0.2 < r[0] < 0.5 and r[1] <= 0.2  # partly used, barely used: the stated cut-offs
+    assert f"R = {r[0]:.2f} on `mug_on_plate` against `apple_on_plate` (\"partly used\"; v4 0.27) and {r[1]:.2f}" in section
