@@ -508,7 +508,8 @@ def test_v5_lbm_check_and_instruction_check_are_the_outputs() -> None:
     per = {v: t.groupby("task")["success"].sum() for v, t in n.items()}
     assert f"{int(per['v5'].sum())} of 180 (v4: {int(per['v4'].sum())})" in section
     assert (f"`mug_on_plate` {int(per['v5']['mug_on_plate'])} of 20 again, `apple_on_plate` "
-            f"{int(per['v5']['apple_on_plate'])}, `tray_on_pad` {int(per['v5']['tray_on_pad'])} "
+            f"{int(per['v5']['apple_on_plate'])} (v4: {int(per['v4']['apple_on_plate'])}), `tray_on_pad` "
+            f"{int(per['v5']['tray_on_pad'])} "
             f"(v4: {int(per['v4']['tray_on_pad'])})") in section
     text = (DOCS / "miniature" / "v5" / "instruction_check.txt").read_text()
     r = [float(x) for x in re.findall(r"^lbm\.safetensors: .*R = d_I / d_E = ([\d.]+);", text, re.M)]
