@@ -379,7 +379,8 @@ def test_v4_capacity_diagnostic_is_its_table_and_replay() -> None:
 def test_where_it_stands_names_the_one_fraction_where_finetuned_succeeded_more() -> None:
     top = _section("**Where it stands", "## Design")
     more = []
-    for v, tasks in (("v2", V4_TABLES), ("v3", ["mug_on_coaster"]), ("v4", V4_TABLES)):
+    for v, tasks in (("v2", V4_TABLES), ("v3", ["mug_on_coaster"]), ("v4", V4_TABLES), ("v5", V4_TABLES),
+                     ("v6", V4_TABLES)):
         for task in tasks:
             s = _successes(f"{v}/{task}_rollouts.parquet")
             more += [(v, task, p, s[f"finetuned_{p}"], s[f"single_task_{p}"]) for p in FRACTIONS
@@ -468,7 +469,11 @@ V5_TABLES = {"mug_on_coaster": "v5/mug_on_coaster_rollouts.parquet",
 
 
 def _v5_section() -> str:
-    return _section("### v5 (the instruction's own path)", "### History")
+    return _section("### v5 (the instruction's own path)", "### v6 (")
+
+
+def _v6_section() -> str:
+    return _section("### v6 (finetunes at a tenth", "### History")
 
 
 def _pass_mark_rows(summary: str) -> dict[str, tuple[str, ...]]:
@@ -515,3 +520,46 @@ def test_v5_lbm_check_and_instruction_check_are_the_outputs() -> None:
     r = [float(x) for x in re.findall(r"^lbm\.safetensors: .*R = d_I / d_E = ([\d.]+);", text, re.M)]
     assert len(r) == 2 and 0.2 < r[0] < 0.5 and r[1] <= 0.2  # partly used, barely used: the stated cut-offs
     assert f"R = {r[0]:.2f} on `mug_on_plate` against `apple_on_plate` (\"partly used\"; v4 0.27) and {r[1]:.2f}" in section
+
+
+def test_v6_reuses_v5s_single_task_rows_and_its_numbers_are_the_outputs() -> None:
+    section = _v6_section()
+    key = ["policy", "condition", "trial"]
+    for task in V5_TABLES:
+        a, b = (pd.read_parquet(DOCS / "miniature" / v / f"{task}_rollouts.parquet").sort_values(key)
+                for v in ("v5", "v6"))
+        a, b = (d[d["policy"].str.startswith("single_task")] for d in (a, b))
+        assert len(a) == len(b) == 800
+        for col in ("seed", "success", "task_completion"):  # evaluation is deterministic: the same rows
+            assert (a[col].to_numpy() == b[col].to_numpy()).all(), (task, col)
+        s5, s6 = _successes(f"v5/{task}_rollouts.parquet"), _successes(f"v6/{task}_rollouts.parquet")
+        assert (f"`{task}`: finetuned {_counts(s6, 'finetuned')}, single-task {_counts(s6, 'single_task')}"
+                in section)
+        assert all(s6[f"finetuned_{p}"] <= s5[f"finetuned_{p}"] for p in FRACTIONS)  # "no better at any fraction"
+    assert "The single-task rows equal v5's** in seed, success and task completion" in section
+    mug, carrot = (_lai("v6/compare_by_fraction.txt", t) for t in V5_TABLES)
+    assert f"single-task better at 50 % (pair {mug[0.5][1]}) and 100 % (pair {mug[1.0][1]})" in section
+    stops = ", ".join(str(carrot[f][1]) for f in (0.1, 0.25, 0.5, 1.0))
+    assert f"single-task better at every fraction (pairs {stops} at" in section
+    assert _pass_mark_rows("v6/summary.md") == {t: ("no", "no", "no") for t in V5_TABLES}
+    dist = dict(re.findall(r"^(\S+): L2 (?:norm|distance from the init) ([\d.]+)$",
+                           (DOCS / "miniature" / "v6" / "weight_distance.txt").read_text(), re.M))
+    assert (f"lie {dist['OUT_V6/mug_on_coaster/finetuned_100.safetensors']} and "
+            f"{dist['OUT_V6/carrot_in_blue_bin/finetuned_100.safetensors']} from the LBM's") in section
+    assert (f"against v5's {dist['OUT_V5/mug_on_coaster/finetuned_100.safetensors']} and "
+            f"{dist['OUT_V5/carrot_in_blue_bin/finetuned_100.safetensors']}") in section
+
+
+def test_weight_distance_is_the_l2_norm_of_the_difference() -> None:
+    import importlib.util
+
+    import torch
+
+    spec = importlib.util.spec_from_file_location("wd", DOCS.parent / "scripts" / "miniature_weight_distance.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    a = {"w": torch.tensor([[1.0, 2.0]]), "b": torch.tensor([0.0])}
+    b = {"w": torch.tensor([[4.0, 2.0]]), "b": torch.tensor([4.0])}
+    assert mod.l2_distance(a, b) == pytest.approx(5.0)
+    with pytest.raises(ValueError, match="architecture"):
+        mod.l2_distance(a, {"w": a["w"]})
