@@ -132,8 +132,8 @@ class ObsEncoder(nn.Module):
             self.lang = nn.Linear(cfg.lang_dim, cfg.lang_proj_dim)
             n_in += cfg.lang_proj_dim
         elif cfg.use_language:
-            # the MiniLM vector is unit-norm (entries ~0.05): the layer norm puts its projection on the
-            # scale of the state features, so that the instruction is not a small term to learn around
+            # the MiniLM vector is unit-norm (entries ~0.05): the layer norm gives its hidden features unit
+            # scale whatever the embedding's; the last Linear (learnt) sets the term's size in the sum
             self.lang_emb = nn.Sequential(nn.Linear(cfg.lang_dim, d), nn.LayerNorm(d), nn.SiLU(), nn.Linear(d, d))
         self.mlp = nn.Sequential(nn.Linear(n_in, d), nn.SiLU(), nn.Linear(d, d))
 

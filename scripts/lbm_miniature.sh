@@ -56,8 +56,9 @@ have() { if [ -e "$1" ]; then echo "   reusing $1" >&2; return 0; fi; return 1; 
 train() {  # train OUT_CKPT ARGS...: skip when the checkpoint exists; a rerun resumes its state file
     local ck=$1; shift
     have "$ck" && return 0
+    # ARGS come after TRAIN_ARGS, so a finetune's FT_ARGS (in ARGS) win over TRAIN_ARGS (the last value counts)
     # shellcheck disable=SC2086  # TRAIN_ARGS is a list of options
-    lbmstats-policy train "$@" --seed "$SEED" --threads "$THREADS" --batch-size "$BATCH" $TRAIN_ARGS \
+    lbmstats-policy train --seed "$SEED" --threads "$THREADS" --batch-size "$BATCH" $TRAIN_ARGS "$@" \
         -o "$ck" > "$ck.log" 2>&1 || { echo "training $ck failed; see $ck.log" >&2; tail -3 "$ck.log" >&2; return 1; }
     tail -2 "$ck.log" | head -1 >&2
 }
@@ -109,6 +110,7 @@ step "finetune on each target and fraction ($FT_STEPS steps each)"
 pids=()
 for target in ${TARGETS//,/ }; do
     for pct in ${FRACTIONS//,/ }; do
+        # shellcheck disable=SC2086  # FT_ARGS is a list of options
         train "$OUT/$target/finetuned_$pct.safetensors" --data "$OUT/demos_${target}_$TARGET_DEMOS.parquet" \
             --episodes "$(episodes "$pct")" --steps "$FT_STEPS" --init "$OUT/lbm.safetensors" $FT_ARGS &
         pids+=($!)

@@ -24,7 +24,9 @@ TCP, last chunk step) to OTHER's object than the chunk under TASK's instruction 
 
 The policy picks its normaliser by instruction; for a checkpoint with one normaliser per task,
 d_I therefore includes the change of normaliser (the miniature's station and workspace
-checkpoints have one for all tasks). The same noise seeds 0 .. NOISE-1 serve every trial.
+checkpoints have one for all tasks). The same noise seeds 0 .. NOISE-1 serve every trial. The
+instructions are embedded once by MiniLM for all checkpoints (not read from each checkpoint's cache;
+for the v4 LBM the two differ by at most 1.4e-7 per entry).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from lbmstats.action_observation import LEFT_POS, OBJECT_VOCABULARY, RIGHT_POS, SLOT_DIM, SLOT_POS  # noqa: E402
+from lbmstats.action_observation import LEFT_POS, RIGHT_POS, object_slot  # noqa: E402
 from lbmstats_policy.checkpoint import load_checkpoint  # noqa: E402
 from lbmstats_policy.receding_horizon import DiffusionPolicy  # noqa: E402
 from lbmstats_policy.text import TextEncoder  # noqa: E402
@@ -89,21 +91,20 @@ def expert_chunk(task: str, seed: int, horizon: int) -> tuple[np.ndarray, dict]:
     return np.asarray(actions), first
 
 
-def object_position(objects: np.ndarray, name: str) -> np.ndarray:
-    base = OBJECT_VOCABULARY.index(name) * SLOT_DIM
-    return np.asarray(objects[base + SLOT_POS.start:base + SLOT_POS.stop])
-
-
 def main(task: str, other: str, trials: int, ckpts: list[str]) -> None:
+    unknown = [t for t in (task, other) if t not in TASKS]
+    if unknown:
+        raise ValueError(f"unknown task {unknown[0]!r}")
     t_task, t_other = TASKS[task], TASKS[other]
     if t_task.scenario.name != t_other.scenario.name:
-        sys.exit(f"{task} and {other} are of different scenes; the check needs one layout for both")
+        raise ValueError(f"{task} and {other} are of different scenes; the check needs one layout for both")
+    if len(set(ckpts)) != len(ckpts):
+        raise ValueError("a checkpoint is given twice")
     obj_other = t_other.steps[0].obj
     text = TextEncoder()
     policies = {}
-    for path in ckpts:
-        ckpt = load_checkpoint(path)
-        policies[os.path.basename(path)] = DiffusionPolicy(ckpt, text=text)
+    for path in ckpts:  # keyed by path: two runs' lbm.safetensors are two policies
+        policies[path] = DiffusionPolicy(load_checkpoint(path), text=text)
     horizon = next(iter(policies.values())).cfg.horizon
     rows: dict[str, list[tuple[float, float, float, bool]]] = {name: [] for name in policies}
     d_expert = []
@@ -112,10 +113,10 @@ def main(task: str, other: str, trials: int, ckpts: list[str]) -> None:
         e_task, obs = expert_chunk(task, seed, horizon)
         e_other, obs_other = expert_chunk(other, seed, horizon)
         if not (np.array_equal(obs["objects"], obs_other["objects"]) and np.array_equal(obs["proprio"], obs_other["proprio"])):
-            sys.exit(f"trial {t}: {task} and {other} do not start from the same state")
+            raise ValueError(f"trial {t}: {task} and {other} do not start from the same state")
         n = min(len(e_task), len(e_other))
         d_expert.append(tcp_distance(e_task[:n], e_other[:n]))
-        goal_other = object_position(obs["objects"], obj_other)
+        goal_other = object_slot(obs["objects"], obj_other)[0]
         for name, pol in policies.items():
             chunks = {}
             for instr in (t_task.instruction, t_other.instruction):
@@ -133,7 +134,8 @@ def main(task: str, other: str, trials: int, ckpts: list[str]) -> None:
                 [nearest_arm_distance(x, goal_other) for x in a])
             rows[name].append((d_i, d_n, err, bool(nearer)))
         print(f"trial {t}: expert d_E {d_expert[-1] * 100:.1f} cm; " + "; ".join(
-            f"{name} d_I {r[-1][0] * 100:.1f} d_N {r[-1][1] * 100:.1f}" for name, r in rows.items()), flush=True)
+            f"{os.path.basename(name)} d_I {r[-1][0] * 100:.1f} d_N {r[-1][1] * 100:.1f}" for name, r in rows.items()),
+            flush=True)
     med_e = float(np.median(d_expert))
     print(f"\n{task} vs {other}, {trials} trials, {NOISE} paired noises; distances in cm (medians over trials)")
     print(f"expert: d_E {med_e * 100:.2f}")
@@ -141,11 +143,16 @@ def main(task: str, other: str, trials: int, ckpts: list[str]) -> None:
         arr = np.asarray([x[:3] for x in r])
         d_i, d_n, err = np.median(arr, axis=0)
         nearer = sum(x[3] for x in r)
-        print(f"{name}: d_I {d_i * 100:.2f}, d_N {d_n * 100:.2f}, err {err * 100:.2f}; R = d_I / d_E = "
+        print(f"{os.path.basename(name)}: d_I {d_i * 100:.2f}, d_N {d_n * 100:.2f}, err {err * 100:.2f}; R = d_I / d_E = "
               f"{d_i / med_e:.2f}; {other}'s instruction ends nearer the {obj_other} in {nearer} of {trials}")
 
 
 if __name__ == "__main__":
-    if len(sys.argv) < 5:
-        sys.exit(__doc__.split("\n\n")[1])
-    main(sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4:])
+    if len(sys.argv) < 5 or not sys.argv[3].isdigit():
+        print(__doc__.split("\n\n")[1], file=sys.stderr)
+        sys.exit(2)
+    try:
+        main(sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4:])
+    except (ValueError, OSError) as exc:  # one line, as the project's CLIs do
+        print(f"miniature_instruction_check: error: {exc}", file=sys.stderr)
+        sys.exit(2)

@@ -33,12 +33,13 @@ from lbmstats_sim.demos import read_episodes  # noqa: E402
 from lbmstats_sim.tasks import TASKS  # noqa: E402
 
 
-def reset_states(demos: str, task: str) -> np.ndarray:
-    """(n_episodes, state_dim) raw states (proprio, then objects) at step 0 of `task`'s episodes."""
+def reset_states(demos: str, task: str, with_objects: bool) -> np.ndarray:
+    """(n_episodes, state_dim) raw states (proprio, then objects when the policy sees them) at step 0."""
     eps = [e for e in read_episodes(demos) if e.task == task]
     if not eps:
-        sys.exit(f"{demos}: no episodes of {task}")
-    return np.stack([np.concatenate([e.obs["proprio"][0], e.obs["objects"][0]]) for e in eps]).astype(np.float32)
+        raise ValueError(f"{demos}: no episodes of {task}")
+    keys = ("proprio", "objects") if with_objects else ("proprio",)
+    return np.stack([np.concatenate([e.obs[k][0] for k in keys]) for e in eps]).astype(np.float32)
 
 
 def first_layer_terms(net: DiTNoisePredictor, state: torch.Tensor, lang: torch.Tensor) -> tuple[float, float]:
@@ -69,16 +70,22 @@ def first_layer_terms(net: DiTNoisePredictor, state: torch.Tensor, lang: torch.T
 
 @torch.no_grad()
 def main(demos: str, task: str, other: str, ckpts: list[str]) -> None:
-    raw = reset_states(demos, task)
+    unknown = [t for t in (task, other) if t not in TASKS]
+    if unknown:
+        raise ValueError(f"unknown task {unknown[0]!r}")
     instructions = [TASKS[task].instruction, TASKS[other].instruction]
     for path in ckpts:
         ck = load_checkpoint(path)
         cfg = ck.config
+        if cfg.cameras or len(ck.normalizers) != 1:
+            raise ValueError(f"{path}: the scale check reads state-only checkpoints with one normaliser "
+                             f"(station or workspace)")
+        raw = reset_states(demos, task, cfg.objects_dim > 0)
         net = DiTNoisePredictor(cfg)
         net.load_state_dict(ck.model_state, strict=True)
         net.eval()
         lang = torch.as_tensor(TextEncoder(ck.lang_cache).embed(instructions))
-        norm = ck.normalizers[next(iter(ck.normalizers))]  # station / workspace checkpoints have one
+        norm = next(iter(ck.normalizers.values()))
         window = norm.state.normalize(np.stack([raw] * cfg.n_obs_steps, axis=1))  # (n, n_obs, S)
         state = torch.as_tensor(window)
         name = os.path.basename(path)
@@ -97,5 +104,10 @@ def main(demos: str, task: str, other: str, ckpts: list[str]) -> None:
 
 if __name__ == "__main__":
     if len(sys.argv) < 5:
-        sys.exit(__doc__.split("\n\n")[1])
-    main(sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:])
+        print(__doc__.split("\n\n")[1], file=sys.stderr)
+        sys.exit(2)
+    try:
+        main(sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:])
+    except (ValueError, OSError) as exc:  # one line, as the project's CLIs do
+        print(f"miniature_instruction_scale: error: {exc}", file=sys.stderr)
+        sys.exit(2)

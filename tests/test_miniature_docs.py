@@ -542,7 +542,7 @@ def test_v6_reuses_v5s_single_task_rows_and_its_numbers_are_the_outputs() -> Non
     stops = ", ".join(str(carrot[f][1]) for f in (0.1, 0.25, 0.5, 1.0))
     assert f"single-task better at every fraction (pairs {stops} at" in section
     assert _pass_mark_rows("v6/summary.md") == {t: ("no", "no", "no") for t in V5_TABLES}
-    dist = dict(re.findall(r"^(\S+): L2 (?:norm|distance from the init) ([\d.]+)$",
+    dist = dict(re.findall(r"^(\S+): L2 (?:norm|distance from the init) ([\d.]+);",
                            (DOCS / "miniature" / "v6" / "weight_distance.txt").read_text(), re.M))
     assert (f"lie {dist['OUT_V6/mug_on_coaster/finetuned_100.safetensors']} and "
             f"{dist['OUT_V6/carrot_in_blue_bin/finetuned_100.safetensors']} from the LBM's") in section

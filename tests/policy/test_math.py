@@ -291,9 +291,6 @@ def test_dit_depends_on_the_instruction_in_either_conditioning(mode: str) -> Non
     # the instruction moves the conditioning vector from the start (only the adaLN layers start at zero)
     gap = (net.condition(other) - net.condition(obs)).norm(dim=-1)
     assert (gap > 1e-3).all()
-    if mode == "add":  # the layer norm puts the instruction on the state's scale, not ~0.03 per feature
-        emb = net.obs_encoder.lang_emb[:2](obs["lang"])
-        assert torch.allclose(emb.std(dim=-1, unbiased=False), torch.ones(2), atol=1e-3)
 
 
 def test_an_unknown_lang_conditioning_is_refused() -> None:

@@ -26,7 +26,8 @@ def test_miniature_experiment_script_runs_and_is_paired(tmp_path) -> None:
         pytest.skip("needs bash")
     env = {**os.environ, "PRETRAIN_TASKS": "mug_on_plate,apple_on_plate", "TARGETS": "mug_on_coaster",
            "PRE_DEMOS": "2", "PRE_STEPS": "4", "TARGET_DEMOS": "4", "FRACTIONS": "50,100", "FT_STEPS": "3",
-           "TRIALS": "1", "LBM_TRIALS": "1", "JOBS": "2", "BATCH": "8", "FT_ARGS": "--lr 0.0005",
+           "TRIALS": "1", "LBM_TRIALS": "1", "JOBS": "2", "BATCH": "8", "TRAIN_ARGS": "--lr 0.002",
+           "FT_ARGS": "--lr 0.0005",
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     out = tmp_path / "run"
     r = subprocess.run(["bash", str(ROOT / "scripts" / "lbm_miniature.sh"), str(out)], env=env,
@@ -59,7 +60,7 @@ def test_miniature_experiment_script_runs_and_is_paired(tmp_path) -> None:
     assert ft.info["normalizer"] == "station"  # the script pretrains station-wide; the finetune inherits it
     st = load_checkpoint(out / "mug_on_coaster" / "single_task_50.safetensors")
     assert st.info["init"] == [] and st.info["steps"] == ft.info["steps"] == 3  # the same budget
-    assert ft.info["lr"] == 0.0005 and st.info["lr"] == 0.001  # FT_ARGS reach the finetunes only
+    assert ft.info["lr"] == 0.0005 and st.info["lr"] == 0.002  # FT_ARGS reach the finetunes only, over TRAIN_ARGS
     assert not list(out.rglob("*.train-state"))  # finished runs leave no training state behind
     # a second run reuses every output (resumable) and still succeeds
     r2 = subprocess.run(["bash", str(ROOT / "scripts" / "lbm_miniature.sh"), str(out)], env=env,

@@ -199,8 +199,10 @@ def test_instruction_check_pairs_the_noise_so_a_policy_without_language_has_no_i
     assert summary.startswith("blind.safetensors: d_I 0.00, d_N ") and "R = d_I / d_E = 0.00" in summary
     d_n = float(summary.split("d_N ")[1].split(",")[0])
     assert d_n > 0  # different noises do move its chunks: the zero above is the pairing, not a dead policy
-    with pytest.raises(SystemExit, match="different scenes"):
+    with pytest.raises(ValueError, match="different scenes"):
         mod.main("mug_on_plate", "lemon_in_red_bin", 1, [str(ckpt)])
+    with pytest.raises(ValueError, match="twice"):
+        mod.main("mug_on_plate", "apple_on_plate", 1, [str(ckpt), str(ckpt)])
 
 
 def test_instruction_scale_splits_the_first_layer_at_the_state_language_boundary() -> None:
@@ -218,7 +220,7 @@ def test_instruction_scale_splits_the_first_layer_at_the_state_language_boundary
     with torch.no_grad():
         flat = state.reshape(5, -1)
         by_lang = [first(torch.cat([flat[:1], net.obs_encoder.lang(lang[i:i + 1])], dim=-1)) for i in range(2)]
-        zeros = net.obs_encoder.lang(lang[:1]).expand(5, -1)
-        by_state = first(torch.cat([flat, zeros], dim=-1))
+        one_lang = net.obs_encoder.lang(lang[:1]).expand(5, -1)  # one instruction: its term cancels in the spread
+        by_state = first(torch.cat([flat, one_lang], dim=-1))
     assert d_lang == pytest.approx((by_lang[0] - by_lang[1]).norm().item(), rel=1e-5)
     assert d_state == pytest.approx((by_state - by_state.mean(0)).norm(dim=1).mean().item(), rel=1e-5)
