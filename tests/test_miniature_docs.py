@@ -563,3 +563,22 @@ def test_weight_distance_is_the_l2_norm_of_the_difference() -> None:
     assert mod.l2_distance(a, b) == pytest.approx(5.0)
     with pytest.raises(ValueError, match="architecture"):
         mod.l2_distance(a, {"w": a["w"]})
+
+
+def test_v6_control_is_its_tables_and_reads_by_its_cut_offs() -> None:
+    doc = _doc()
+    n = {}
+    for task in V5_TABLES:
+        ctl = pd.read_parquet(DOCS / "miniature" / "v6" / f"control_single_task_lr1e-4_{task}.parquet").sort_values("trial")
+        camp = pd.read_parquet(DOCS / "miniature" / "v5" / f"{task}_rollouts.parquet")
+        camp = camp[(camp["policy"] == "single_task_100") & (camp["condition"] == "nominal")].sort_values("trial")
+        assert len(ctl) == 100 and (ctl["seed"].to_numpy() == camp["seed"].to_numpy()).all()  # the campaign's trials
+        n[task] = int(ctl["success"].sum())
+    assert n["carrot_in_blue_bin"] <= 8 and n["mug_on_coaster"] <= 3  # the stated "1e-4 underfits" cut-offs
+    assert (f"succeeded in {n['mug_on_coaster']} of 100 on `mug_on_coaster` and {n['carrot_in_blue_bin']} of 100 "
+            "on `carrot_in_blue_bin`") in doc
+    assert "By the cut-offs: **\"1e-4 underfits\"** on both targets" in doc
+    v6 = _successes("v6/carrot_in_blue_bin_rollouts.parquet")["finetuned_100"]
+    assert f"carrot {v6} against {n['carrot_in_blue_bin']})" in doc
+    top = _section("**Where it stands", "## Design")
+    assert f"underfit too ({n['mug_on_coaster']} and {n['carrot_in_blue_bin']} of 100)" in top
