@@ -214,16 +214,21 @@ def _welch_winner(table: str, task: str, condition: str = "nominal") -> dict[flo
                                                                                  condition).items()}
 
 
-def test_v4_success_counts_are_the_tables_on_v2s_trials() -> None:
-    section = _v4_section()
-    for task, table in V4_TABLES.items():
+def _assert_successes_quoted_on_the_trials_of(version: str, reference: str, section: str) -> None:
+    """`section` quotes `version`'s nominal successes per target, and its trials are `reference`'s."""
+    for task in V4_TABLES:
+        table = f"{version}/{task}_rollouts.parquet"
         s = _successes(table)
         phrase = f"`{task}`: finetuned {_counts(s, 'finetuned')}, single-task {_counts(s, 'single_task')}"
-        assert phrase in section, f"miniature.md does not quote v4's {task} successes: {phrase!r}"
+        assert phrase in section, f"miniature.md does not quote {version}'s {task} successes: {phrase!r}"
         key = ["policy", "condition", "trial"]
         a, b = (pd.read_parquet(DOCS / "miniature" / t).sort_values(key)
-                for t in (f"v2/{task}_rollouts.parquet", table))
-        assert (a["seed"].to_numpy() == b["seed"].to_numpy()).all(), f"v4's {task} trials are not v2's"
+                for t in (f"{reference}/{task}_rollouts.parquet", table))
+        assert (a["seed"].to_numpy() == b["seed"].to_numpy()).all(), f"{version}'s {task} trials are not {reference}'s"
+
+
+def test_v4_success_counts_are_the_tables_on_v2s_trials() -> None:
+    _assert_successes_quoted_on_the_trials_of("v4", "v2", _v4_section())
 
 
 def test_v4_lai_decisions_are_the_compare_output() -> None:
@@ -265,10 +270,7 @@ def test_v4_lbm_check_and_pass_mark_are_the_outputs() -> None:
     for summary in ("v4/summary.md", "v4/vs_v2_summary.md"):
         text = (DOCS / "miniature" / summary).read_text()
         assert "nominal: the pass mark holds on 0 of 2 targets" in text, summary
-        for task in V4_TABLES:  # the pass-mark table's A, B and passes columns
-            m = re.search(rf"^\| {task} \| nominal \|(?:[^|\n]*\|){{5}} (yes|no) \| (yes|no) \| (yes|no) \|$", text, re.M)
-            assert m is not None, (summary, task)
-            rows[summary, task] = m.groups()
+        rows.update({(summary, task): r for task, r in _pass_mark_rows(summary).items()})
     assert rows["v4/summary.md", "mug_on_coaster"] == ("no", "no", "no")
     assert rows["v4/summary.md", "carrot_in_blue_bin"] == ("no", "yes", "no")
     assert all(rows["v4/vs_v2_summary.md", t] == ("no", "no", "no") for t in V4_TABLES)
@@ -479,7 +481,7 @@ def _v6_section() -> str:
 def _pass_mark_rows(summary: str) -> dict[str, tuple[str, ...]]:
     text = (DOCS / "miniature" / summary).read_text()
     rows = {}
-    for task in V5_TABLES:  # the pass-mark table's A, B and passes columns
+    for task in V4_TABLES:  # the pass-mark table's A, B and passes columns
         m = re.search(rf"^\| {task} \| nominal \|(?:[^|\n]*\|){{5}} (yes|no) \| (yes|no) \| (yes|no) \|$", text, re.M)
         assert m is not None, (summary, task)
         rows[task] = m.groups()
@@ -488,13 +490,7 @@ def _pass_mark_rows(summary: str) -> dict[str, tuple[str, ...]]:
 
 def test_v5_success_counts_lai_stops_and_pass_mark_are_the_outputs() -> None:
     section = _v5_section()
-    for task, table in V5_TABLES.items():
-        s = _successes(table)
-        phrase = f"`{task}`: finetuned {_counts(s, 'finetuned')}, single-task {_counts(s, 'single_task')}"
-        assert phrase in section, f"miniature.md does not quote v5's {task} successes: {phrase!r}"
-        key = ["policy", "condition", "trial"]
-        a, b = (pd.read_parquet(DOCS / "miniature" / t).sort_values(key) for t in (V4_TABLES[task], table))
-        assert (a["seed"].to_numpy() == b["seed"].to_numpy()).all(), f"v5's {task} trials are not v4's"
+    _assert_successes_quoted_on_the_trials_of("v5", "v4", section)
     mug, carrot = (_lai("v5/compare_by_fraction.txt", t) for t in V5_TABLES)
     assert [mug[f][0] for f in (0.1, 0.25)] == ["", ""]
     assert f"single-task better at 50 % (pair {mug[0.5][1]}) and 100 % (pair {mug[1.0][1]})" in section
@@ -533,9 +529,8 @@ def test_v6_reuses_v5s_single_task_rows_and_its_numbers_are_the_outputs() -> Non
         for col in ("seed", "success", "task_completion"):  # evaluation is deterministic: the same rows
             assert (a[col].to_numpy() == b[col].to_numpy()).all(), (task, col)
         s5, s6 = _successes(f"v5/{task}_rollouts.parquet"), _successes(f"v6/{task}_rollouts.parquet")
-        assert (f"`{task}`: finetuned {_counts(s6, 'finetuned')}, single-task {_counts(s6, 'single_task')}"
-                in section)
         assert all(s6[f"finetuned_{p}"] <= s5[f"finetuned_{p}"] for p in FRACTIONS)  # "no better at any fraction"
+    _assert_successes_quoted_on_the_trials_of("v6", "v5", section)
     assert "The single-task rows equal v5's** in seed, success and task completion" in section
     mug, carrot = (_lai("v6/compare_by_fraction.txt", t) for t in V5_TABLES)
     assert f"single-task better at 50 % (pair {mug[0.5][1]}) and 100 % (pair {mug[1.0][1]})" in section
