@@ -475,7 +475,7 @@ def _v5_section() -> str:
 
 
 def _v6_section() -> str:
-    return _section("### v6 (finetunes at a tenth", "### History")
+    return _section("### v6 (finetunes at a tenth", "### Design change, stated before its results: the pretraining length (v7)")
 
 
 def _pass_mark_rows(summary: str) -> dict[str, tuple[str, ...]]:
