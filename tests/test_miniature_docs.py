@@ -577,3 +577,30 @@ def test_v6_control_is_its_tables_and_reads_by_its_cut_offs() -> None:
     assert f"carrot {v6} against {n['carrot_in_blue_bin']})" in doc
     top = _section("**Where it stands", "## Design")
     assert f"underfit too ({n['mug_on_coaster']} and {n['carrot_in_blue_bin']} of 100)" in top
+
+
+GLANCE_VERSIONS = ("v1", "v2", "v3", "v4", "v5", "v6")
+
+
+def _glance_cells(version: str) -> tuple[str, ...]:
+    """The at-a-glance row's numeric cells of a design, from its committed tables."""
+    folder = DOCS / "miniature" / ("" if version == "v1" else version)
+    lbm = folder / "lbm_pretraining_tasks.parquet"
+    cells = [str(int(pd.read_parquet(lbm)["success"].sum())) if lbm.exists() else "not run"]
+    for task in V4_TABLES:
+        table = folder / f"{task}_rollouts.parquet"
+        for kind in ("finetuned", "single_task"):
+            if not table.exists():
+                cells.append("not run")
+                continue
+            cells.append(_counts(_successes(str(table.relative_to(DOCS / "miniature"))), kind))
+    return tuple(cells)
+
+
+def test_designs_at_a_glance_are_the_tables() -> None:
+    top = _section("**The designs at a glance**", "## Design")
+    rows = {m.group(1): tuple(c.strip() for c in m.group(2).split("|")[:-1])
+            for m in re.finditer(r"\| (v\d) \| [^|]+ \|((?: [^|]+ \|){5})", top)}
+    assert set(rows) == set(GLANCE_VERSIONS), sorted(rows)
+    for v in GLANCE_VERSIONS:
+        assert rows[v] == _glance_cells(v), v
