@@ -604,3 +604,18 @@ def test_designs_at_a_glance_are_the_tables() -> None:
     assert set(rows) == set(GLANCE_VERSIONS), sorted(rows)
     for v in GLANCE_VERSIONS:
         assert rows[v] == _glance_cells(v), v
+
+
+def test_v7_steps_control_is_its_table_and_reads_by_its_cut_offs() -> None:
+    doc = _doc()
+    ctl = pd.read_parquet(DOCS / "miniature" / "v7" / "control_single_task_steps_mug_on_plate.parquet")
+    check = pd.read_parquet(DOCS / "miniature" / "v5" / "lbm_pretraining_tasks.parquet")
+    check = check[check["task"] == "mug_on_plate"].sort_values("trial")
+    for policy, g in ctl.groupby("policy"):  # the LBM check's 20 trials
+        assert (g.sort_values("trial")["seed"].to_numpy() == check["seed"].to_numpy()).all(), policy
+    n = {p: int(g["success"].sum()) for p, g in ctl.groupby("policy")}
+    assert set(n) == {"single_task_3000", "single_task_9000"} and len(ctl) == 40
+    assert n["single_task_9000"] - n["single_task_3000"] >= 5  # the stated "steps help a single task too"
+    assert (f"at 3000 steps succeeded in {n['single_task_3000']} of 20, at 9000 steps in "
+            f"{n['single_task_9000']} of 20") in doc
+    assert "By the cut-offs: **\"steps help a single task too\"**" in doc
