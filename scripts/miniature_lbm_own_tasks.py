@@ -69,7 +69,7 @@ def chart(points: pd.DataFrame) -> alt.FacetChart:
     steps = sorted(int(v) for v in points["steps"].unique())
     base = alt.Chart(points).encode(
         x=alt.X("steps:Q", scale=alt.Scale(type="log", domain=[steps[0] / 1.5, steps[-1] * 1.5]),
-                axis=alt.Axis(values=steps, format="~s", labelAngle=-45), title="pretraining steps"),
+                axis=alt.Axis(values=steps, format="~s", labelAngle=-45, labelOverlap=False), title="pretraining steps"),
         color=alt.Color("name:N", title="training"))
     dots = base.mark_point(filled=True, size=60).encode(
         y=alt.Y("success_mean:Q", title="success (posterior mean, 95 % CI)", scale=alt.Scale(domain=[0, 1])),
@@ -77,7 +77,7 @@ def chart(points: pd.DataFrame) -> alt.FacetChart:
     bars = base.mark_rule().encode(y="success_low:Q", y2="success_high:Q")
     line = base.mark_line(opacity=0.5).encode(y="success_mean:Q", detail="name:N")  # one training's snapshots
     order = [ALL] + sorted(t for t in points["task"].unique() if t != ALL)
-    return (line + bars + dots).properties(width=160, height=140).facet(
+    return (line + bars + dots).properties(width=190, height=140).facet(
         facet=alt.Facet("task:N", sort=order, title=None), columns=5).properties(
         title="The LBM on its own pretraining tasks (nominal, the same trials for every point)")
 

@@ -478,6 +478,10 @@ def _v6_section() -> str:
     return _section("### v6 (finetunes at a tenth", "### Design change, stated before its results: the pretraining length (v7)")
 
 
+def _v7_section() -> str:
+    return _section("### v7 (three times the pretraining)", "### History")
+
+
 def _pass_mark_rows(summary: str) -> dict[str, tuple[str, ...]]:
     text = (DOCS / "miniature" / summary).read_text()
     rows = {}
@@ -579,7 +583,7 @@ def test_v6_control_is_its_tables_and_reads_by_its_cut_offs() -> None:
     assert f"underfit too ({n['mug_on_coaster']} and {n['carrot_in_blue_bin']} of 100)" in top
 
 
-GLANCE_VERSIONS = ("v1", "v2", "v3", "v4", "v5", "v6")
+GLANCE_VERSIONS = ("v1", "v2", "v3", "v4", "v5", "v6", "v7")
 
 
 def _glance_cells(version: str) -> tuple[str, ...]:
@@ -619,3 +623,69 @@ def test_v7_steps_control_is_its_table_and_reads_by_its_cut_offs() -> None:
     assert (f"at 3000 steps succeeded in {n['single_task_3000']} of 20, at 9000 steps in "
             f"{n['single_task_9000']} of 20") in doc
     assert "By the cut-offs: **\"steps help a single task too\"**" in doc
+
+
+def test_v7_reuses_v5s_single_task_rows_and_its_numbers_are_the_outputs() -> None:
+    section = _v7_section()
+    key = ["policy", "condition", "trial"]
+    for task in V5_TABLES:
+        a, b = (pd.read_parquet(DOCS / "miniature" / v / f"{task}_rollouts.parquet").sort_values(key)
+                for v in ("v5", "v7"))
+        a, b = (d[d["policy"].str.startswith("single_task")] for d in (a, b))
+        assert len(a) == len(b) == 800
+        for col in ("seed", "success", "task_completion"):
+            assert (a[col].to_numpy() == b[col].to_numpy()).all(), (task, col)
+    _assert_successes_quoted_on_the_trials_of("v7", "v5", section)
+    assert "**The single-task rows equal v5's** in seed, success and task completion" in section
+    mug, carrot = (_lai("v7/compare_by_fraction.txt", t) for t in V5_TABLES)
+    assert [mug[f][0] for f in (0.1, 0.25)] == ["", ""]
+    assert f"single-task better at 50 % (pair {mug[0.5][1]}) and 100 % (pair {mug[1.0][1]})" in section
+    assert all(carrot[f][0] == f"single_task_{round(f * 100)}" for f in carrot)
+    stops = ", ".join(str(carrot[f][1]) for f in (0.1, 0.25, 0.5, 1.0))
+    assert f"single-task better at every fraction (pairs {stops} at" in section
+    assert all(not w.startswith("finetuned") for d in (mug, carrot) for w, _ in d.values())
+    assert _pass_mark_rows("v7/summary.md") == {t: ("no", "no", "no") for t in V5_TABLES}
+    shift = _lai("v7/compare_by_fraction.txt", "carrot_in_blue_bin", "physical_shift")
+    assert {f: w for f, (w, _) in shift.items() if w} == {1.0: "single_task_100"}
+    assert f"only at carrot 100 % (pair {shift[1.0][1]})" in section
+
+
+def test_v7_lbm_checks_read_by_the_cut_offs_and_the_instruction_check_are_the_outputs() -> None:
+    section = _v7_section()
+    folder = DOCS / "miniature" / "v7"
+    ref = pd.read_parquet(DOCS / "miniature" / "v5" / "lbm_pretraining_tasks.parquet").sort_values(["task", "trial"])
+    totals = {}
+    for name in ("lbm_pretraining_tasks", "lbm_step27000_pretraining_tasks", "lbm_step54000_pretraining_tasks"):
+        t = pd.read_parquet(folder / f"{name}.parquet").sort_values(["task", "trial"])
+        assert (t["seed"].to_numpy() == ref["seed"].to_numpy()).all(), name  # the same 180 trials as v5's
+        totals[name] = int(t["success"].sum())
+    final = totals["lbm_pretraining_tasks"]
+    assert final <= 45  # the stated "length is not the limit"
+    mug = int(pd.read_parquet(folder / "lbm_pretraining_tasks.parquet").query("task == 'mug_on_plate'")["success"].sum())
+    assert f"**The LBM on its own tasks: {final} of 180** (v5: {int(ref['success'].sum())}, the same trials), " \
+           f"`mug_on_plate` {mug} of 20" in section
+    assert "By the cut-offs: **\"length is not the limit\"**" in section
+    assert (f"The snapshots give {totals['lbm_step27000_pretraining_tasks']} (27000 steps) and "
+            f"{totals['lbm_step54000_pretraining_tasks']} (54000) of 180") in section
+    last = (folder / "lbm_own_tasks.txt").read_text().splitlines()[-1]
+    assert last.endswith(f"| {totals['lbm_step27000_pretraining_tasks']}/180 | "
+                         f"{totals['lbm_step54000_pretraining_tasks']}/180 | {final}/180")
+    summ = _instruction_summary(folder / "instruction_check.txt")
+    v5 = _instruction_summary(DOCS / "miniature" / "v5" / "instruction_check.txt")
+    (m7, s7), (m5, s5) = summ, v5
+    assert 0.2 < m7["R"] < 0.5 and 0.2 < s7["R"] < 0.5  # both "partly used" by the check's cut-offs
+    assert f"R {m7['R']:.2f} on `mug_on_plate` against `apple_on_plate`" in section
+    assert f"and {s7['R']:.2f} on the shelf pair (\"partly used\"; v5 {s5['R']:.2f} \"barely\")" in section
+    assert f"(d_N {m7['d_N']:.2f} cm against v5's {m5['d_N']:.2f})" in section
+    assert f"(err {m7['err']:.2f} against {m5['err']:.2f} cm)" in section
+    assert f"(on the shelf pair d_N {s7['d_N']:.2f} and err {s7['err']:.2f}, against {s5['d_N']:.2f} and {s5['err']:.2f})" in section
+
+
+def _instruction_summary(path: Path) -> list[dict[str, float]]:
+    """The LBM's summary lines of an instruction-check output, in file order (one per pair)."""
+    out = []
+    for m in re.finditer(r"^lbm\.safetensors: d_I ([\d.]+), d_N ([\d.]+), err ([\d.]+); R = d_I / d_E = ([\d.]+);",
+                         path.read_text(), re.M):
+        out.append({"d_I": float(m.group(1)), "d_N": float(m.group(2)), "err": float(m.group(3)), "R": float(m.group(4))})
+    assert len(out) == 2, path
+    return out
