@@ -677,7 +677,7 @@ def test_v7_lbm_checks_read_by_the_cut_offs_and_the_instruction_check_are_the_ou
     assert f"R {m7['R']:.2f} on `mug_on_plate` against `apple_on_plate`" in section
     assert f"and {s7['R']:.2f} on the shelf pair (\"partly used\"; v5 {s5['R']:.2f} \"barely\")" in section
     assert f"(d_N {m7['d_N']:.2f} cm against v5's {m5['d_N']:.2f})" in section
-    assert f"(err {m7['err']:.2f} against {m5['err']:.2f} cm)" in section
+    assert f"(median err {m7['err']:.2f} against {m5['err']:.2f} cm)" in section
     assert f"(on the shelf pair d_N {s7['d_N']:.2f} and err {s7['err']:.2f}, against {s5['d_N']:.2f} and {s5['err']:.2f})" in section
 
 
@@ -689,3 +689,21 @@ def _instruction_summary(path: Path) -> list[dict[str, float]]:
         out.append({"d_I": float(m.group(1)), "d_N": float(m.group(2)), "err": float(m.group(3)), "R": float(m.group(4))})
     assert len(out) == 2, path
     return out
+
+
+def test_v7_post_hoc_paired_counts_are_the_tables() -> None:
+    from scipy.stats import binomtest
+
+    def arm(table: str, policy: str) -> pd.Series:
+        d = pd.read_parquet(DOCS / "miniature" / table)
+        return d[(d["policy"] == policy) & (d["condition"] == "nominal")].sort_values("trial")["success"].to_numpy()
+
+    ctl = "v7/control_single_task_steps_mug_on_plate.parquet"
+    short, long_ = arm(ctl, "single_task_3000"), arm(ctl, "single_task_9000")
+    only_long, only_short = int((long_ & ~short).sum()), int((short & ~long_).sum())
+    assert (f"paired, {only_long} trials succeed only at 9000 steps and {only_short} only at 3000, "
+            "not significant by itself") in _doc()
+    assert binomtest(only_long, only_long + only_short).pvalue > 0.05
+    v5, v7 = (arm(f"{v}/carrot_in_blue_bin_rollouts.parquet", "finetuned_100") for v in ("v5", "v7"))
+    p = binomtest(int((v7 & ~v5).sum()), int((v7 != v5).sum())).pvalue
+    assert f"exact paired (sign) test gives p = {p:.3f} at 100 %" in _v7_section()
