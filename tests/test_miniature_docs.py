@@ -522,16 +522,23 @@ def test_v5_lbm_check_and_instruction_check_are_the_outputs() -> None:
     assert f"R = {r[0]:.2f} on `mug_on_plate` against `apple_on_plate` (\"partly used\"; v4 0.27) and {r[1]:.2f}" in section
 
 
-def test_v6_reuses_v5s_single_task_rows_and_its_numbers_are_the_outputs() -> None:
-    section = _v6_section()
+def _assert_single_task_rows_equal(version: str, reference: str) -> None:
+    """`version` reused `reference`'s single-task checkpoints: evaluation is deterministic, so the
+    campaign's 800 single-task rows per target are the same rows."""
     key = ["policy", "condition", "trial"]
     for task in V5_TABLES:
         a, b = (pd.read_parquet(DOCS / "miniature" / v / f"{task}_rollouts.parquet").sort_values(key)
-                for v in ("v5", "v6"))
+                for v in (reference, version))
         a, b = (d[d["policy"].str.startswith("single_task")] for d in (a, b))
         assert len(a) == len(b) == 800
-        for col in ("seed", "success", "task_completion"):  # evaluation is deterministic: the same rows
-            assert (a[col].to_numpy() == b[col].to_numpy()).all(), (task, col)
+        for col in ("seed", "success", "task_completion"):
+            assert (a[col].to_numpy() == b[col].to_numpy()).all(), (version, task, col)
+
+
+def test_v6_reuses_v5s_single_task_rows_and_its_numbers_are_the_outputs() -> None:
+    section = _v6_section()
+    _assert_single_task_rows_equal("v6", "v5")
+    for task in V5_TABLES:
         s5, s6 = _successes(f"v5/{task}_rollouts.parquet"), _successes(f"v6/{task}_rollouts.parquet")
         assert all(s6[f"finetuned_{p}"] <= s5[f"finetuned_{p}"] for p in FRACTIONS)  # "no better at any fraction"
     _assert_successes_quoted_on_the_trials_of("v6", "v5", section)
@@ -627,14 +634,7 @@ def test_v7_steps_control_is_its_table_and_reads_by_its_cut_offs() -> None:
 
 def test_v7_reuses_v5s_single_task_rows_and_its_numbers_are_the_outputs() -> None:
     section = _v7_section()
-    key = ["policy", "condition", "trial"]
-    for task in V5_TABLES:
-        a, b = (pd.read_parquet(DOCS / "miniature" / v / f"{task}_rollouts.parquet").sort_values(key)
-                for v in ("v5", "v7"))
-        a, b = (d[d["policy"].str.startswith("single_task")] for d in (a, b))
-        assert len(a) == len(b) == 800
-        for col in ("seed", "success", "task_completion"):
-            assert (a[col].to_numpy() == b[col].to_numpy()).all(), (task, col)
+    _assert_single_task_rows_equal("v7", "v5")
     _assert_successes_quoted_on_the_trials_of("v7", "v5", section)
     assert "**The single-task rows equal v5's** in seed, success and task completion" in section
     mug, carrot = (_lai("v7/compare_by_fraction.txt", t) for t in V5_TABLES)
