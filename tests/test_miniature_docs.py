@@ -492,16 +492,23 @@ def _pass_mark_rows(summary: str) -> dict[str, tuple[str, ...]]:
     return rows
 
 
-def test_v5_success_counts_lai_stops_and_pass_mark_are_the_outputs() -> None:
-    section = _v5_section()
-    _assert_successes_quoted_on_the_trials_of("v5", "v4", section)
-    mug, carrot = (_lai("v5/compare_by_fraction.txt", t) for t in V5_TABLES)
+def _assert_single_task_wins_as_quoted(version: str, section: str) -> None:
+    """v5-v7's Lai pattern, nominal: mug undecided at 10 and 25 %, single-task better at 50 and
+    100 %; carrot single-task better at every fraction; finetuned better nowhere; the stopping
+    pairs are the ones `section` quotes."""
+    mug, carrot = (_lai(f"{version}/compare_by_fraction.txt", t) for t in V5_TABLES)
     assert [mug[f][0] for f in (0.1, 0.25)] == ["", ""]
     assert f"single-task better at 50 % (pair {mug[0.5][1]}) and 100 % (pair {mug[1.0][1]})" in section
     assert all(carrot[f][0] == f"single_task_{round(f * 100)}" for f in carrot)
     stops = ", ".join(str(carrot[f][1]) for f in (0.1, 0.25, 0.5, 1.0))
     assert f"single-task better at every fraction (pairs {stops} at" in section
     assert all(not w.startswith("finetuned") for d in (mug, carrot) for w, _ in d.values())
+
+
+def test_v5_success_counts_lai_stops_and_pass_mark_are_the_outputs() -> None:
+    section = _v5_section()
+    _assert_successes_quoted_on_the_trials_of("v5", "v4", section)
+    _assert_single_task_wins_as_quoted("v5", section)
     rows = _pass_mark_rows("v5/summary.md")
     assert rows == {"mug_on_coaster": ("no", "no", "no"), "carrot_in_blue_bin": ("no", "yes", "no")}
     assert "**Pass mark: not met** on either target (A fails on both; B fails for mug and holds for carrot" in section
@@ -543,10 +550,7 @@ def test_v6_reuses_v5s_single_task_rows_and_its_numbers_are_the_outputs() -> Non
         assert all(s6[f"finetuned_{p}"] <= s5[f"finetuned_{p}"] for p in FRACTIONS)  # "no better at any fraction"
     _assert_successes_quoted_on_the_trials_of("v6", "v5", section)
     assert "The single-task rows equal v5's** in seed, success and task completion" in section
-    mug, carrot = (_lai("v6/compare_by_fraction.txt", t) for t in V5_TABLES)
-    assert f"single-task better at 50 % (pair {mug[0.5][1]}) and 100 % (pair {mug[1.0][1]})" in section
-    stops = ", ".join(str(carrot[f][1]) for f in (0.1, 0.25, 0.5, 1.0))
-    assert f"single-task better at every fraction (pairs {stops} at" in section
+    _assert_single_task_wins_as_quoted("v6", section)
     assert _pass_mark_rows("v6/summary.md") == {t: ("no", "no", "no") for t in V5_TABLES}
     dist = dict(re.findall(r"^(\S+): L2 (?:norm|distance from the init) ([\d.]+);",
                            (DOCS / "miniature" / "v6" / "weight_distance.txt").read_text(), re.M))
@@ -637,13 +641,7 @@ def test_v7_reuses_v5s_single_task_rows_and_its_numbers_are_the_outputs() -> Non
     _assert_single_task_rows_equal("v7", "v5")
     _assert_successes_quoted_on_the_trials_of("v7", "v5", section)
     assert "**The single-task rows equal v5's** in seed, success and task completion" in section
-    mug, carrot = (_lai("v7/compare_by_fraction.txt", t) for t in V5_TABLES)
-    assert [mug[f][0] for f in (0.1, 0.25)] == ["", ""]
-    assert f"single-task better at 50 % (pair {mug[0.5][1]}) and 100 % (pair {mug[1.0][1]})" in section
-    assert all(carrot[f][0] == f"single_task_{round(f * 100)}" for f in carrot)
-    stops = ", ".join(str(carrot[f][1]) for f in (0.1, 0.25, 0.5, 1.0))
-    assert f"single-task better at every fraction (pairs {stops} at" in section
-    assert all(not w.startswith("finetuned") for d in (mug, carrot) for w, _ in d.values())
+    _assert_single_task_wins_as_quoted("v7", section)
     assert _pass_mark_rows("v7/summary.md") == {t: ("no", "no", "no") for t in V5_TABLES}
     shift = _lai("v7/compare_by_fraction.txt", "carrot_in_blue_bin", "physical_shift")
     assert {f: w for f, (w, _) in shift.items() if w} == {1.0: "single_task_100"}
