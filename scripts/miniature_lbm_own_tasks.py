@@ -7,8 +7,9 @@ Each TABLE is an LBM check (`lbmstats-policy eval LBM --tasks PRETRAIN_TASKS --c
 pretraining steps. Every table must hold the same tasks on the same trials (the same trial seeds),
 so that the points differ by the policy alone. Writes OUT_STEM.png and OUT_STEM.svg (success over
 all tasks and per task against steps, log-scaled, with 95 % equal-tailed credible intervals of the
-uniform-prior Beta posterior) and OUT_STEM.txt (the numbers). Descriptive: the points are single
-trainings; points of different designs differ in more than their steps (the NAME says which).
+uniform-prior Beta posterior) and OUT_STEM.txt (the numbers, headed by the command), all three or
+none. Descriptive: the points are single trainings; points of different designs differ in more than
+their steps (the NAME says which).
 """
 
 from __future__ import annotations
@@ -19,11 +20,13 @@ from pathlib import Path
 import altair as alt
 import pandas as pd
 
-from lbmstats.atomic import atomic_write_bytes
+from lbmstats.atomic import atomic_write_many
+from lbmstats.plots import chart_bytes
 from lbmstats.posteriors import BetaPosterior
 from lbmstats.schema import read_rollouts
 
 ALL = "all tasks"
+ASSUMPTIONS = "uniform Beta(1, 1) prior, 95 % equal-tailed credible intervals, one training per point"
 
 
 def parse_spec(spec: str) -> tuple[str, int, Path]:
@@ -49,7 +52,11 @@ def own_task_points(tables: list[tuple[str, int, pd.DataFrame, Path]]) -> pd.Dat
     Raises ValueError when a table's tasks or trial seeds differ from the first table's."""
     rows = []
     ref = None
+    seen: set[tuple[str, int]] = set()
     for name, steps, df, path in tables:
+        if (name, steps) in seen:
+            raise ValueError(f"{path}: {name}:{steps} is given twice (each point needs its own NAME or STEPS)")
+        seen.add((name, steps))
         trials = _trials(df, path)
         if ref is None:
             ref = (trials, path)
@@ -79,15 +86,16 @@ def chart(points: pd.DataFrame) -> alt.FacetChart:
     order = [ALL] + sorted(t for t in points["task"].unique() if t != ALL)
     return (line + bars + dots).properties(width=190, height=140).facet(
         facet=alt.Facet("task:N", sort=order, title=None), columns=5).properties(
-        title="The LBM on its own pretraining tasks (nominal, the same trials for every point)")
+        title=alt.TitleParams("The LBM on its own pretraining tasks (nominal, the same trials for every point)",
+                              subtitle=ASSUMPTIONS))
 
 
-def table_text(points: pd.DataFrame) -> str:
+def table_text(points: pd.DataFrame, command: str) -> str:
     wide = points.pivot_table(index="task", columns=["name", "steps"], values="successes", aggfunc="first")
     n = points.pivot_table(index="task", columns=["name", "steps"], values="n", aggfunc="first")
     cols = sorted(wide.columns, key=lambda c: (c[1], c[0]))
     order = sorted(t for t in wide.index if t != ALL) + [ALL]
-    lines = ["successes / trials, nominal; columns: NAME @ STEPS", "task | " + " | ".join(f"{a} @ {b}" for a, b in cols)]
+    lines = [f"# {command}", "successes / ok rollouts, nominal; columns: NAME @ STEPS", "task | " + " | ".join(f"{a} @ {b}" for a, b in cols)]
     for task in order:
         lines.append(f"{task} | " + " | ".join(f"{int(wide.loc[task, c])}/{int(n.loc[task, c])}" for c in cols))
     return "\n".join(lines) + "\n"
@@ -102,13 +110,10 @@ def main(out_stem: str, specs: list[str]) -> None:
         tables.append((name, steps, read_rollouts(path), path))
     points = own_task_points(tables)
     c = chart(points)
-    import vl_convert as vlc
-
-    spec = c.to_json()
-    atomic_write_bytes(Path(f"{out_stem}.png"), vlc.vegalite_to_png(spec, scale=2))
-    atomic_write_bytes(Path(f"{out_stem}.svg"), vlc.vegalite_to_svg(spec).encode())
-    text = table_text(points)
-    atomic_write_bytes(Path(f"{out_stem}.txt"), text.encode())
+    text = table_text(points, "python scripts/miniature_lbm_own_tasks.py " + " ".join([out_stem, *specs]))
+    files = {f"{out_stem}.png": chart_bytes(c, ".png"), f"{out_stem}.svg": chart_bytes(c, ".svg"),
+             f"{out_stem}.txt": text.encode()}
+    atomic_write_many({p: (lambda f, b=b: f.write(b)) for p, b in files.items()})
     print(text, end="")
 
 

@@ -705,3 +705,44 @@ def test_v7_post_hoc_paired_counts_are_the_tables() -> None:
     v5, v7 = (arm(f"{v}/carrot_in_blue_bin_rollouts.parquet", "finetuned_100") for v in ("v5", "v7"))
     p = binomtest(int((v7 & ~v5).sum()), int((v7 != v5).sum())).pvalue
     assert f"exact paired (sign) test gives p = {p:.3f} at 100 %" in _v7_section()
+
+
+def test_v7_losses_welch_funnel_and_shift_are_the_outputs() -> None:
+    section = _v7_section()
+    lines = (DOCS / "miniature" / "v7" / "lbm_training.txt").read_text()
+    got = {m.group(1): (int(m.group(2)), int(m.group(3)), m.group(4))
+           for m in re.finditer(r"^wrote (OUT_V\d)/lbm\.safetensors \((\d+) steps, (\d+) s, \d+ samples/s, final loss ([\d.]+)\)$",
+                                lines, re.M)}
+    (steps, secs, loss7), loss5 = got["OUT_V7"], got["OUT_V5"][2]
+    assert steps == 81000 and f"({secs} s for 81000 steps, {secs / steps:.3f} s a step" in section
+    assert f"final training loss {loss7}, v5's {loss5};" in section
+    mug, carrot = (_welch_winner("v7/compare_by_fraction.txt", t) for t in V5_TABLES)
+    assert [f for f, (w, _) in sorted(mug.items()) if w.startswith("single_task")] == [0.25, 0.5, 1.0]
+    assert all(w.startswith("single_task") for w, _ in carrot.values()) and mug[0.1][0] == ""
+    assert "single-task better at 25, 50 and 100 % of mug and every fraction of carrot" in section
+    shift = {t: _successes(f"v7/{t}_rollouts.parquet", "physical_shift") for t in V5_TABLES}
+    assert all(shift["mug_on_coaster"][f"finetuned_{p}"] == 0 for p in FRACTIONS)
+    car = [shift["carrot_in_blue_bin"][f"finetuned_{p}"] for p in FRACTIONS]
+    assert f"0 of 100 at every mug fraction, {min(car)} to {max(car)} on carrot" in section
+    summary = (DOCS / "miniature" / "v7" / "summary.md").read_text()
+    for task, policy in (("mug_on_coaster", "finetuned_100"), ("mug_on_coaster", "single_task_100"),
+                         ("carrot_in_blue_bin", "finetuned_100")):
+        block = summary[summary.index(f"{task}, nominal:"):]
+        m = re.search(rf"^\| {policy} \| 100 \| ([\d.]+) \| ([\d.]+) \| ([\d.]+) \|", block, re.M)
+        assert m is not None and " / ".join(m.groups()) in section, (task, policy)
+
+
+def test_v7_own_task_table_is_what_its_command_gives() -> None:
+    import importlib.util
+
+    text = (DOCS / "miniature" / "v7" / "lbm_own_tasks.txt").read_text()
+    command = text.splitlines()[0].removeprefix("# ")
+    specs = command.split()[3:]  # python SCRIPT OUT_STEM SPEC...
+    spec = importlib.util.spec_from_file_location("own", DOCS.parent / "scripts" / "miniature_lbm_own_tasks.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    tables = []
+    for s in specs:
+        name, steps, path = mod.parse_spec(s)
+        tables.append((name, steps, pd.read_parquet(DOCS.parent / path), path))
+    assert mod.table_text(mod.own_task_points(tables), command) == text

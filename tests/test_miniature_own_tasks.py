@@ -67,3 +67,9 @@ def test_cli_writes_figure_and_table_and_refuses_bad_input_in_one_line(tmp_path:
                        capture_output=True, text=True, check=False)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "missing.parquet: no such file" in r.stderr
     assert not (tmp_path / "x.png").exists()
+
+
+def test_a_point_given_twice_is_refused() -> None:
+    a = pd.read_parquet(V4)
+    with pytest.raises(ValueError, match="given twice"):
+        mod.own_task_points([("v4", 27000, a, V4), ("v4", 27000, a, V4)])
